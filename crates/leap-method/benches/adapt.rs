@@ -1,57 +1,20 @@
 //! Adaptation and inference compute, each beside its floor measured in the same run.
 //!
 //! For 3,000 window samples and 30 ensemble members, predictors 12-128x3-6 and
-//! 12-256x3-6 (PyTorch 2.15, 2 threads, on the 2-core box: ~195 ms and ~390 ms
-//! for ensemble forward + least squares): the time of `adapt` split into its
+//! 12-256x3-6: the time of `adapt` split into its
 //! steps, the SVD solver for comparison, batched `predict_adapted`, and the
-//! one-sample `AdaptedPredictor`. Floor = FLOPs / matmul rate of the `gemm`
-//! kernel on a 4096 x h x h product (all threads; one thread for the
-//! single-sample path). Run: `cargo bench -p leap-method --bench adapt`.
+//! one-sample `AdaptedPredictor`. Floor = FLOPs / the best f32 matmul rate of
+//! this run (a 2048^3 product on all threads; one thread on a k x h x h product
+//! for the single-sample path). The same step in PyTorch is timed in the same
+//! run by `benches/pytorch/peer.py` (set `LEAP_TORCH_PYTHON`), and only that
+//! ratio is printed. Run: `cargo bench -p leap-method --bench adapt`.
 
 use leap_method::synthetic::SyntheticProblem;
 use leap_method::*;
 use std::time::Instant;
 
-fn gemm_rate(m: usize, n: usize, k: usize, par: gemm::Parallelism) -> f64 {
-    let a = vec![0.5f32; m * k];
-    let b = vec![0.25f32; k * n];
-    let mut c = vec![0.0f32; m * n];
-    let mut run = || unsafe {
-        gemm::gemm(
-            m,
-            n,
-            k,
-            c.as_mut_ptr(),
-            1,
-            n as isize,
-            false,
-            a.as_ptr(),
-            1,
-            k as isize,
-            b.as_ptr(),
-            1,
-            n as isize,
-            1.0f32,
-            1.0f32,
-            false,
-            false,
-            false,
-            par,
-        );
-    };
-    run();
-    let reps = 40;
-    let t = Instant::now();
-    for _ in 0..reps {
-        run();
-    }
-    2.0 * (m * n * k * reps) as f64 / t.elapsed().as_secs_f64() / 1e9
-}
-
-fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(|a, b| a.partial_cmp(b).unwrap());
-    v[v.len() / 2]
-}
+mod common;
+use common::{best_gemm_rate, gemm_rate, median, torch_peer};
 
 fn main() {
     if std::env::args().any(|a| a == "--list") {
@@ -72,6 +35,8 @@ fn main() {
         9,
     );
     let (n, k) = (3000usize, 30usize);
+    let best = best_gemm_rate();
+    println!("best f32 matmul rate this run (2048^3, all threads): {best:.1} GFLOP/s");
     for h in [128usize, 256] {
         let cfg = ModelConfig {
             predictor_hidden: vec![h, h, h],
@@ -94,7 +59,8 @@ fn main() {
         let fwd_flops =
             (n * k) as f64 * (2.0 * (h * h * 2 + h * 6) as f64) + n as f64 * 2.0 * (f * h) as f64;
         let solve_flops = 6.0 * 2.0 * (n * k * k) as f64;
-        let rate = gemm_rate(4096, h, h, gemm::Parallelism::Rayon(0));
+        let skinny = gemm_rate(4096, h, h, gemm::Parallelism::Rayon(0));
+        let rate = best;
         let rate1 = gemm_rate(k, h, h, gemm::Parallelism::None);
         let floor = (fwd_flops + solve_flops) / (rate * 1e9);
         let w = Window {
@@ -132,10 +98,19 @@ fn main() {
                 .solve_s
             })
             .collect();
-        let torch = if h == 128 { 195.0 } else { 390.0 };
         let t = median(tot.clone()) * 1e3;
+        let hs = h.to_string();
+        let torch = torch_peer(
+            &["adapt", "--hidden", &hs, "--n", "3000", "--k", "30"],
+            "median_s",
+        )
+        .map(|s| s * 1e3);
+        let vs_torch = match torch {
+            Some(ms) => format!("PyTorch same run {ms:.1} ms -> {:.2}x faster", ms / t),
+            None => "PyTorch not measured".to_string(),
+        };
         println!(
-            "adapt 12-{h}x3-6, N={n}, K={k}: forward+solve {t:.1} ms (forward {:.1} ms, normal-equation solve {:.2} ms, SVD solve {:.1} ms, preprocessing {:.2} ms); floor {:.1} ms ({:.2} GFLOP at {rate:.1} GFLOP/s) -> {:.2}x floor; PyTorch here ~{torch} ms -> {:.1}x faster; cond {:.1e}, ridge {}",
+            "adapt 12-{h}x3-6, N={n}, K={k}: forward+solve {t:.1} ms (forward {:.1} ms, normal-equation solve {:.2} ms, SVD solve {:.1} ms, preprocessing {:.2} ms); floor {:.1} ms ({:.2} GFLOP at {rate:.1} GFLOP/s; the step's own 4096x{h}x{h} shape runs at {skinny:.1}) -> {:.2}x floor; {vs_torch}; cond {:.1e}, ridge {}",
             median(fw) * 1e3,
             median(so) * 1e3,
             median(svd) * 1e3,
@@ -143,7 +118,6 @@ fn main() {
             floor * 1e3,
             (fwd_flops + solve_flops) / 1e9,
             t / (floor * 1e3),
-            torch / t,
             a.condition_number.iter().cloned().fold(0.0, f64::max),
             a.ridge_lambda.is_some()
         );

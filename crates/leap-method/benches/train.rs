@@ -1,52 +1,20 @@
 //! Training throughput, beside the matmul floor measured in the same run.
 //!
-//! Prints, for a 12-256-256-6 predictor at batch 4096 with AdamW (the network
-//! DEVELOPERS.md measured PyTorch on: ~205k samples/s on the 2-core box) and
-//! for the default network: samples/s of the real training step
-//! (`LeapModel::train`, encoder included), the matmul rate of the `gemm`
-//! kernels and of candle's `Tensor::matmul` on the same shape, and the floor
-//! `FLOPs per sample / matmul rate`. Run: `cargo bench -p leap-method --bench train`.
+//! Prints, for a 12-256-256-6 predictor and the default 12-128x3-6 at batch 4096
+//! with AdamW: samples/s of the real training step (`LeapModel::train`, encoder
+//! included), the matmul rate of the `gemm` kernels and of candle's
+//! `Tensor::matmul`, the floor `FLOPs per sample / best matmul rate of this run`,
+//! and PyTorch's samples/s for the same predictor and batch timed in the same run
+//! by `benches/pytorch/peer.py` (predictor only, so the comparison is
+//! conservative for us). Run: `cargo bench -p leap-method --bench train`.
 
 use candle_core::{Device, Tensor};
 use leap_method::synthetic::SyntheticProblem;
 use leap_method::{LeapModel, ModelConfig, NoProgress, TrainConfig};
 use std::time::Instant;
 
-fn gemm_rate(m: usize, n: usize, k: usize) -> f64 {
-    let a = vec![0.5f32; m * k];
-    let b = vec![0.25f32; k * n];
-    let mut c = vec![0.0f32; m * n];
-    let mut run = || unsafe {
-        gemm::gemm(
-            m,
-            n,
-            k,
-            c.as_mut_ptr(),
-            1,
-            n as isize,
-            false,
-            a.as_ptr(),
-            1,
-            k as isize,
-            b.as_ptr(),
-            1,
-            n as isize,
-            1.0f32,
-            1.0f32,
-            false,
-            false,
-            false,
-            gemm::Parallelism::Rayon(0),
-        );
-    };
-    run();
-    let t = Instant::now();
-    let reps = 30;
-    for _ in 0..reps {
-        run();
-    }
-    2.0 * (m * n * k * reps) as f64 / t.elapsed().as_secs_f64() / 1e9
-}
+mod common;
+use common::{best_gemm_rate, gemm_rate, torch_peer};
 
 fn candle_rate(m: usize, n: usize, k: usize) -> f64 {
     let a = Tensor::ones((m, k), candle_core::DType::F32, &Device::Cpu).unwrap();
@@ -100,15 +68,13 @@ fn main() {
         return;
     }
     println!("threads: {}", rayon::current_num_threads());
-    let g = gemm_rate(4096, 256, 256);
+    let best = best_gemm_rate();
+    println!("best f32 matmul rate this run (2048^3, all threads): {best:.1} GFLOP/s");
+    let g = gemm_rate(4096, 256, 256, gemm::Parallelism::Rayon(0));
     let c = candle_rate(4096, 256, 256);
     println!("matmul 4096x256x256 f32: gemm (into preallocated buffer) {g:.1} GFLOP/s, candle Tensor::matmul {c:.1} GFLOP/s");
     for (name, hidden, batch) in [
-        (
-            "12-256-256-6 @4096 (PyTorch CPU here: ~205k samples/s)",
-            vec![256, 256],
-            4096,
-        ),
+        ("12-256-256-6 @4096", vec![256, 256], 4096),
         ("default 12-128-128-128-6 @2048", vec![128, 128, 128], 2048),
         ("default 12-128-128-128-6 @4096", vec![128, 128, 128], 4096),
     ] {
@@ -116,11 +82,21 @@ fn main() {
         sizes.extend(&hidden);
         sizes.push(6);
         let flops = step_flops(&sizes, 3);
-        let rate = gemm_rate(batch, hidden[0], hidden[0]);
+        let rate = best;
+        let (h, layers) = (hidden[0].to_string(), hidden.len().to_string());
         let sps = throughput(hidden, batch, 3400);
         let floor = rate * 1e9 / flops;
+        let b = batch.to_string();
+        let torch = torch_peer(
+            &["train", "--hidden", &h, "--layers", &layers, "--batch", &b],
+            "samples_per_s",
+        );
+        let vs_torch = match torch {
+            Some(t) => format!("PyTorch same run {t:.0} samples/s -> {:.2}x", sps / t),
+            None => "PyTorch not measured".to_string(),
+        };
         println!(
-            "train {name}: {:.0} samples/s; floor {:.0} samples/s ({:.0} kFLOP/sample at {rate:.1} GFLOP/s); {:.0}% of floor",
+            "train {name}: {:.0} samples/s; floor {:.0} samples/s ({:.0} kFLOP/sample at {rate:.1} GFLOP/s); {:.0}% of floor; {vs_torch}",
             sps,
             floor,
             flops / 1e3,
