@@ -11,9 +11,14 @@
 //! - strings as `uint32` length including the NUL terminator, the bytes, then the NUL;
 //! - sequences as `uint32` element count, then the elements.
 //!
+//! The message structs also derive serde in the field order of their `.msg` definitions: the
+//! live node (leap-ros2, whose DDS library serialises serde types as the same CDR) uses them
+//! as they are, so each ROS message LEAP reads or writes is defined once, here.
+//!
 //! Every read checks bounds: a truncated or corrupt payload gives a [`CdrError`], never a panic,
 //! and a sequence length larger than the bytes left is rejected before anything is allocated.
 
+use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
 /// What is wrong with a CDR payload; `offset` counts bytes from the start of the payload
@@ -239,7 +244,7 @@ pub fn encode<T: CdrMessage>(msg: &T) -> Vec<u8> {
 }
 
 /// builtin_interfaces/msg/Time.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 pub struct Time {
     pub sec: i32,
     pub nanosec: u32,
@@ -258,6 +263,16 @@ impl Time {
             nanosec: ns.rem_euclid(1_000_000_000) as u32,
         }
     }
+
+    /// Seconds as `f64` (what the adaptation window pairs stamps with).
+    pub fn as_secs_f64(&self) -> f64 {
+        self.sec as f64 + self.nanosec as f64 * 1e-9
+    }
+
+    /// Rounded to the nearest nanosecond, split as [`Time::from_nanos`] does.
+    pub fn from_secs_f64(t: f64) -> Self {
+        Self::from_nanos((t * 1e9).round() as i64)
+    }
 }
 
 impl CdrMessage for Time {
@@ -275,7 +290,7 @@ impl CdrMessage for Time {
 }
 
 /// std_msgs/msg/Header.
-#[derive(Debug, Clone, PartialEq, Default)]
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 pub struct Header {
     pub stamp: Time,
     pub frame_id: String,
@@ -296,7 +311,7 @@ impl CdrMessage for Header {
 }
 
 /// geometry_msgs/msg/Vector3 (also the layout of Point).
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 pub struct Vector3 {
     pub x: f64,
     pub y: f64,
@@ -333,7 +348,7 @@ impl CdrMessage for Vector3 {
 }
 
 /// geometry_msgs/msg/Point: same layout as Vector3, a different meaning (a position).
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 pub struct Point(pub Vector3);
 
 impl CdrMessage for Point {
@@ -347,7 +362,7 @@ impl CdrMessage for Point {
 }
 
 /// geometry_msgs/msg/Quaternion, in ROS field order x, y, z, w.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Quaternion {
     pub x: f64,
     pub y: f64,
@@ -385,7 +400,7 @@ impl CdrMessage for Quaternion {
 }
 
 /// geometry_msgs/msg/Pose.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 pub struct Pose {
     pub position: Point,
     pub orientation: Quaternion,
@@ -406,7 +421,7 @@ impl CdrMessage for Pose {
 }
 
 /// geometry_msgs/msg/Transform.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 pub struct Transform {
     pub translation: Vector3,
     pub rotation: Quaternion,
@@ -427,7 +442,7 @@ impl CdrMessage for Transform {
 }
 
 /// geometry_msgs/msg/TransformStamped: `child_frame_id` expressed in `header.frame_id`.
-#[derive(Debug, Clone, PartialEq, Default)]
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 pub struct TransformStamped {
     pub header: Header,
     pub child_frame_id: String,
@@ -451,7 +466,7 @@ impl CdrMessage for TransformStamped {
 }
 
 /// geometry_msgs/msg/PoseStamped.
-#[derive(Debug, Clone, PartialEq, Default)]
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 pub struct PoseStamped {
     pub header: Header,
     pub pose: Pose,
@@ -472,7 +487,7 @@ impl CdrMessage for PoseStamped {
 }
 
 /// geometry_msgs/msg/Wrench.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 pub struct Wrench {
     pub force: Vector3,
     pub torque: Vector3,
@@ -508,7 +523,7 @@ impl CdrMessage for Wrench {
 }
 
 /// geometry_msgs/msg/WrenchStamped.
-#[derive(Debug, Clone, PartialEq, Default)]
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 pub struct WrenchStamped {
     pub header: Header,
     pub wrench: Wrench,
@@ -529,7 +544,7 @@ impl CdrMessage for WrenchStamped {
 }
 
 /// tf2_msgs/msg/TFMessage.
-#[derive(Debug, Clone, PartialEq, Default)]
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 pub struct TfMessage {
     pub transforms: Vec<TransformStamped>,
 }
@@ -553,7 +568,7 @@ impl CdrMessage for TfMessage {
 }
 
 /// sensor_msgs/msg/JointState.
-#[derive(Debug, Clone, PartialEq, Default)]
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 pub struct JointState {
     pub header: Header,
     pub name: Vec<String>,

@@ -4,7 +4,7 @@
 //! and talks to this benchmark's own DDS participant over real RTPS on
 //! loopback, inside a private network namespace the benchmark creates (root,
 //! `unshare -n`), so nothing leaves the machine. Each iteration publishes one
-//! TFMessage and busy-polls the wrench subscription until the reply with that
+//! TfMessage and busy-polls the wrench subscription until the reply with that
 //! stamp arrives. Goal: under 1 ms.
 
 #[path = "../tests/common/mod.rs"]
@@ -13,12 +13,12 @@ mod common;
 use criterion::Criterion;
 use leap_ros2::frames::parts_from_pose;
 use leap_ros2::msgs::{
-    type_names as tn, Header, TFMessage, Time, Transform, TransformStamped, WrenchStamped,
+    type_names as tn, Header, TfMessage, Time, Transform, TransformStamped, WrenchStamped,
 };
 use leap_ros2::netns::{reexec_in_private_netns, Netns};
 use leap_ros2::{make_context, run_model_node, sensor_qos, NodeConfig};
 use rand::SeedableRng;
-use ros2_client::{MessageTypeName, Name, NodeName, NodeOptions};
+use ros2_client::{Name, NodeName, NodeOptions};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -59,19 +59,19 @@ fn main() {
     let t_tf = node
         .create_topic(
             &Name::parse("/tf").unwrap(),
-            MessageTypeName::new(tn::TF_MESSAGE.0, tn::TF_MESSAGE.1),
+            leap_ros2::names::message_type_name(tn::TF_MESSAGE).unwrap(),
             &q,
         )
         .unwrap();
     let t_out = node
         .create_topic(
             &Name::parse("/leap/wrench").unwrap(),
-            MessageTypeName::new(tn::WRENCH_STAMPED.0, tn::WRENCH_STAMPED.1),
+            leap_ros2::names::message_type_name(tn::WRENCH_STAMPED).unwrap(),
             &q,
         )
         .unwrap();
     let pub_tf = node
-        .create_publisher::<TFMessage>(&t_tf, Some(q.clone()))
+        .create_publisher::<TfMessage>(&t_tf, Some(q.clone()))
         .unwrap();
     let sub = node
         .create_subscription::<WrenchStamped>(&t_out, Some(q.clone()))
@@ -84,7 +84,7 @@ fn main() {
         k += 1;
         let stamp = Time { sec: 1, nanosec: k };
         let (translation, rotation) = parts_from_pose(&poses[k as usize % poses.len()]);
-        let msg = TFMessage {
+        let msg = TfMessage {
             transforms: vec![TransformStamped {
                 header: Header {
                     stamp,

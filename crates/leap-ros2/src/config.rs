@@ -6,6 +6,7 @@
 //! in a common frame using each base's fixed transform.
 
 use crate::error::NodeError;
+use crate::names;
 use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -55,6 +56,24 @@ pub struct AdaptationConfig {
     pub command_topic: Option<String>,
     /// std_msgs/msg/String topic with one JSON result per adaptation.
     pub result_topic: String,
+    /// How service requests and replies carry their request id on DDS; it must
+    /// match the RMW of the calling ROS 2 nodes (see docs/ros2.md).
+    pub service_mapping: ServiceMappingConfig,
+}
+
+/// The DDS request/reply mapping of the adaptation service.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ServiceMappingConfig {
+    /// rmw_cyclonedds_cpp: a 16-byte header {client id (8 bytes), sequence number (i64)}
+    /// before the payload. The default: Cyclone DDS is what the interop test checks.
+    #[default]
+    Cyclone,
+    /// The "enhanced" RPC-over-DDS mapping (the request id in inline QoS; rmw_fastrtps_cpp,
+    /// rmw_connextdds with RMW_CONNEXT_REQUEST_REPLY_MAPPING=extended).
+    Enhanced,
+    /// The "basic" RPC-over-DDS mapping (a request header in the payload).
+    Basic,
 }
 
 impl Default for AdaptationConfig {
@@ -67,6 +86,7 @@ impl Default for AdaptationConfig {
             service: Some("leap/adapt".into()),
             command_topic: Some("leap/adapt_command".into()),
             result_topic: "leap/adaptation_result".into(),
+            service_mapping: ServiceMappingConfig::default(),
         }
     }
 }
@@ -98,6 +118,9 @@ pub struct ServoConfig {
     pub topic: String,
     /// Entry of `name` whose `position` (rad) is the servo angle.
     pub joint: String,
+    /// Added to this stream's stamps to bring them onto the common clock (s).
+    #[serde(default)]
+    pub clock_offset_s: f64,
 }
 
 /// A fixed rigid transform: translation (m) and unit quaternion `[w, x, y, z]`.
@@ -151,6 +174,14 @@ pub struct ActuatorConfig {
     /// Transform of this actuator's base in the common frame of the total.
     #[serde(default)]
     pub base_in_common: FixedTransform,
+    /// Added to the pose stamps to bring them onto the common clock (s); the
+    /// output wrench carries the corrected stamp.
+    #[serde(default)]
+    pub pose_clock_offset_s: f64,
+    /// Added to the reference F/T stamps before they are paired with poses (s):
+    /// for an F/T driver that stamps with its own clock or a known latency.
+    #[serde(default)]
+    pub reference_clock_offset_s: f64,
 }
 
 fn default_node_name() -> String {
@@ -164,6 +195,49 @@ fn default_depth() -> usize {
 }
 
 impl NodeConfig {
+    /// The fully qualified ROS name of `name` for this node (see [`names`]).
+    pub fn resolve(&self, name: &str) -> Result<String, names::NameError> {
+        names::expand_topic_name(name, &self.node_name, &self.namespace)
+    }
+
+    /// Every topic and service name of the configuration, with its TOML key.
+    pub fn topic_names(&self) -> Vec<(String, &str)> {
+        let mut out = Vec::new();
+        let a = &self.adaptation;
+        if let Some(s) = &a.service {
+            out.push(("adaptation.service".to_string(), s.as_str()));
+        }
+        if let Some(c) = &a.command_topic {
+            out.push(("adaptation.command_topic".to_string(), c.as_str()));
+        }
+        out.push((
+            "adaptation.result_topic".to_string(),
+            a.result_topic.as_str(),
+        ));
+        if let Some(t) = &self.total {
+            out.push(("total.topic".to_string(), t.topic.as_str()));
+        }
+        for (i, act) in self.actuators.iter().enumerate() {
+            if let PoseSource::PoseStamped { topic } = &act.pose {
+                out.push((
+                    format!("actuators[{i}].pose.pose_stamped.topic"),
+                    topic.as_str(),
+                ));
+            }
+            if let Some(s) = &act.servo {
+                out.push((format!("actuators[{i}].servo.topic"), s.topic.as_str()));
+            }
+            out.push((
+                format!("actuators[{i}].output_topic"),
+                act.output_topic.as_str(),
+            ));
+            if let Some(r) = &act.reference_topic {
+                out.push((format!("actuators[{i}].reference_topic"), r.as_str()));
+            }
+        }
+        out
+    }
+
     /// A single-HSA configuration from a tf frame pair: what `leap ros2` uses without `--config`.
     pub fn single_tf(parent: &str, child: &str) -> NodeConfig {
         NodeConfig {
@@ -187,6 +261,8 @@ impl NodeConfig {
                 weights: None,
                 weights_out: PathBuf::from("leap_weights.json"),
                 base_in_common: FixedTransform::default(),
+                pose_clock_offset_s: 0.0,
+                reference_clock_offset_s: 0.0,
             }],
         }
     }
@@ -215,6 +291,12 @@ impl NodeConfig {
             path: origin.to_path_buf(),
             msg,
         };
+        names::validate_node_name(&self.node_name).map_err(|e| bad(format!("node_name: {e}")))?;
+        names::validate_namespace(&self.namespace).map_err(|e| bad(format!("namespace: {e}")))?;
+        for (key, topic) in self.topic_names() {
+            self.resolve(topic)
+                .map_err(|e| bad(format!("{key}: {e}")))?;
+        }
         if self.actuators.is_empty() {
             return Err(bad("no [[actuators]]: the node needs at least one".into()));
         }
@@ -263,6 +345,21 @@ impl NodeConfig {
                     .any(|v| !v.is_finite())
             {
                 return Err(bad(format!("actuators[{i}] ('{}').base_in_common: rotation_wxyz {q:?} must be a unit quaternion and the translation finite", act.name)));
+            }
+            for (key, v) in [
+                ("pose_clock_offset_s", act.pose_clock_offset_s),
+                ("reference_clock_offset_s", act.reference_clock_offset_s),
+                (
+                    "servo.clock_offset_s",
+                    act.servo.as_ref().map_or(0.0, |s| s.clock_offset_s),
+                ),
+            ] {
+                if !v.is_finite() {
+                    return Err(bad(format!(
+                        "actuators[{i}] ('{}').{key} = {v}: must be a finite number of seconds",
+                        act.name
+                    )));
+                }
             }
             if let PoseSource::Tf { parent, child } = &act.pose {
                 if parent.is_empty() || child.is_empty() || parent == child {
@@ -329,5 +426,74 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("y.toml") && e.contains("nonsense"), "{e}");
+    }
+
+    fn one(extra_top: &str, extra_act: &str) -> String {
+        format!("{extra_top}\n[[actuators]]\nname='a'\npose={{tf={{parent='b',child='t'}}}}\noutput_topic='leap/wrench'\nframe_id='b'\nweights_out='w.json'\n{extra_act}\n")
+    }
+
+    #[test]
+    fn names_resolve_and_bad_names_name_their_key() {
+        let cfg =
+            NodeConfig::from_toml_str(&one("namespace = '/ns1'", ""), Path::new("n.toml")).unwrap();
+        assert_eq!(cfg.resolve("leap/wrench").unwrap(), "/ns1/leap/wrench");
+        assert_eq!(cfg.resolve("~/x").unwrap(), "/ns1/leap_wrench/x");
+        assert_eq!(
+            cfg.adaptation.service_mapping,
+            ServiceMappingConfig::Cyclone
+        );
+        for (top, act, key) in [
+            (
+                "",
+                "reference_topic = 'ft//wrench'",
+                "actuators[0].reference_topic",
+            ),
+            ("namespace = 'ns1'", "", "namespace"),
+            ("namespace = '/ns1/'", "", "namespace"),
+            ("node_name = '1node'", "", "node_name"),
+            (
+                "[adaptation]\nservice = 'leap/8adapt'",
+                "",
+                "adaptation.service",
+            ),
+        ] {
+            let e = NodeConfig::from_toml_str(&one(top, act), Path::new("n.toml"))
+                .unwrap_err()
+                .to_string();
+            assert!(e.contains("n.toml") && e.contains(key), "{key}: {e}");
+        }
+        let e = NodeConfig::from_toml_str(
+            &one("[adaptation]\nservice_mapping = 'fast'", ""),
+            Path::new("n.toml"),
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("fast"), "{e}");
+    }
+
+    #[test]
+    fn clock_offsets_parse_and_must_be_finite() {
+        let cfg = NodeConfig::from_toml_str(
+            &one(
+                "",
+                "pose_clock_offset_s = 0.25\nreference_clock_offset_s = -0.04\nservo = { topic = '/joint_states', joint = 's', clock_offset_s = 0.1 }",
+            ),
+            Path::new("n.toml"),
+        )
+        .unwrap();
+        let a = &cfg.actuators[0];
+        assert_eq!(a.pose_clock_offset_s, 0.25);
+        assert_eq!(a.reference_clock_offset_s, -0.04);
+        assert_eq!(a.servo.as_ref().unwrap().clock_offset_s, 0.1);
+        let e = NodeConfig::from_toml_str(
+            &one("", "reference_clock_offset_s = nan"),
+            Path::new("n.toml"),
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(
+            e.contains("reference_clock_offset_s") && e.contains("NaN"),
+            "{e}"
+        );
     }
 }

@@ -43,6 +43,7 @@
 //! service = "leap/adapt"
 //! command_topic = "leap/adapt_command"
 //! result_topic = "leap/adaptation_result"
+//! service_mapping = "cyclone"      # or "enhanced" (rmw_fastrtps), "basic"
 //!
 //! # [total]                        # with more than one actuator
 //! # topic = "leap/wrench_total"
@@ -56,14 +57,24 @@
 //! output_topic = "leap/wrench"
 //! frame_id = "hsa_base"
 //! reference_topic = "ft_sensor/wrench"
+//! pose_clock_offset_s = 0.0
+//! reference_clock_offset_s = 0.0
 //! # weights = "weights.json"       # initial; uniform (ensemble mean) when absent
 //! weights_out = "leap_weights_hsa0.json"
 //! base_in_common = { translation_m = [0.0, 0.0, 0.0], rotation_wxyz = [1.0, 0.0, 0.0, 0.0] }
 //! ```
 //!
-//! Topic names without a leading `/` are relative to `namespace`. A tf pair
-//! must be published directly (parent to child, or child to parent, which is
-//! inverted); chains of transforms are not composed.
+//! Names resolve as rcl resolves them ([`names`]): `leap/wrench` in namespace
+//! `/` is the ROS topic `/leap/wrench` and the DDS topic `rt/leap/wrench`,
+//! `/x` is absolute, `~/x` private, `{node}`/`{ns}` are substituted; invalid
+//! names are rejected when the configuration is loaded. The tf pose is looked
+//! up through any chain of `/tf` and `/tf_static` edges ([`tf`]), composed
+//! from the latest transform of each edge whenever one on the chain changes.
+//! `pose_clock_offset_s`, `reference_clock_offset_s` and `servo.clock_offset_s`
+//! bring each stream's stamps onto one clock; the servo angle used for a pose
+//! is the newest one stamped at or before it. The Trigger service speaks
+//! rmw_cyclonedds's request header by default (`adaptation.service_mapping`).
+//! See docs/ros2.md for running it next to a ROS 2 system.
 //!
 //! # Localhost-only operation
 //!
@@ -86,13 +97,15 @@ pub mod config;
 pub mod error;
 pub mod frames;
 pub mod msgs;
+pub mod names;
 pub mod netns;
 pub mod node;
+pub mod tf;
 pub mod window;
 
 pub use config::{
-    ActuatorConfig, AdaptationConfig, FixedTransform, NodeConfig, PoseSource, ServoConfig,
-    TotalConfig,
+    ActuatorConfig, AdaptationConfig, FixedTransform, NodeConfig, PoseSource, ServiceMappingConfig,
+    ServoConfig, TotalConfig,
 };
 pub use error::NodeError;
 pub use node::{

@@ -8,13 +8,15 @@
 //! predictor and hands it back through a channel, and the loop swaps it in
 //! between two messages: no message waits for a solve and none is skipped.
 
-use crate::config::{ActuatorConfig, NodeConfig, PoseSource};
+use crate::config::{ActuatorConfig, NodeConfig, PoseSource, ServiceMappingConfig};
 use crate::error::NodeError;
 use crate::frames::{pose_from_parts, wrench_in_frame};
 use crate::msgs::{
-    self, type_names, Header, JointState, PoseStamped, TFMessage, Time, TriggerRequest,
+    self, type_names, Header, JointState, PoseStamped, TfMessage, Time, TriggerRequest,
     TriggerResponse, WrenchStamped,
 };
+use crate::names;
+use crate::tf::{strip_frame, TfTree};
 use crate::window::WindowBuffer;
 use futures::channel::mpsc;
 use futures::stream::{self, Stream, StreamExt};
@@ -23,8 +25,9 @@ use leap_method::{adapt, AdaptConfig, AdaptedPredictor, EnsembleWeights, LeapMod
 use ros2_client::dds::rustdds::DomainParticipantBuilder;
 use ros2_client::dds::{Context, ContextOptions, Publisher, Server, ServiceMapping};
 use ros2_client::qos::{Durability, History, QosProfile, WhenFull};
-use ros2_client::{MessageTypeName, Name, NodeName, NodeOptions, RmwRequestId, ServiceTypeName};
+use ros2_client::{NodeName, NodeOptions, RmwRequestId};
 use serde_json::json;
+use std::collections::VecDeque;
 use std::net::{IpAddr, Ipv4Addr};
 use std::path::{Path, PathBuf};
 use std::pin::Pin;
@@ -113,9 +116,12 @@ fn initial_weights(
     }
 }
 
-fn name(topic: &str) -> Result<Name, NodeError> {
-    Name::parse(topic)
-        .map_err(|e| NodeError::ros(format!("topic name '{topic}'"), format!("{e:?}")))
+/// Servo samples kept per actuator to pick the one in force at a pose's stamp.
+const SERVO_HISTORY: usize = 64;
+
+/// Seconds to whole nanoseconds, so a zero offset leaves a stamp bit for bit.
+fn offset_ns(s: f64) -> i64 {
+    (s * 1e9).round() as i64
 }
 
 /// Best effort, volatile, keep last `depth`: rclcpp's sensor-data profile.
@@ -146,7 +152,8 @@ pub fn make_context(domain_id: u16, localhost_only: bool) -> Result<Context, Nod
 }
 
 enum Ev {
-    Tf(TFMessage),
+    /// A tf message; `true` when it came on /tf_static.
+    Tf(TfMessage, bool),
     PoseSt(usize, PoseStamped),
     Joint(usize, JointState),
     Reference(usize, WrenchStamped),
@@ -168,8 +175,24 @@ struct Actuator {
     cfg: ActuatorConfig,
     predictor: AdaptedPredictor,
     servo_stream: Option<usize>,
-    servo: Option<f64>,
+    /// Recent servo samples (stamp on the common clock in ns, angle in rad), oldest first.
+    servo: VecDeque<(i64, f64)>,
     last: Option<Wrench>,
+    /// A failed tf lookup was logged (once per actuator).
+    tf_warned: bool,
+}
+
+impl Actuator {
+    /// The servo angle in force at `t_ns`: the newest sample not after it, else
+    /// the newest one (a servo stream stamped ahead of the poses).
+    fn servo_at(&self, t_ns: i64) -> Option<f64> {
+        self.servo
+            .iter()
+            .rev()
+            .find(|(ts, _)| *ts <= t_ns)
+            .or(self.servo.back())
+            .map(|(_, v)| *v)
+    }
 }
 
 struct Collecting {
@@ -190,10 +213,6 @@ enum AdaptState {
 }
 
 type BoxStream<'a> = Pin<Box<dyn Stream<Item = Ev> + Send + 'a>>;
-
-fn strip(frame: &str) -> &str {
-    frame.strip_prefix('/').unwrap_or(frame)
-}
 
 /// Runs a node with an already loaded model until `stop` is set.
 pub fn run_model_node(
@@ -221,8 +240,9 @@ pub fn run_model_node(
             cfg: a.clone(),
             predictor: AdaptedPredictor::new(&model, &w)?,
             servo_stream,
-            servo: None,
+            servo: VecDeque::with_capacity(SERVO_HISTORY),
             last: None,
+            tf_warned: false,
         });
     }
     if model.extra_dim() == 1 {
@@ -258,11 +278,25 @@ pub fn run_model_node(
 
     let depth = config.qos_depth;
     let sensor = sensor_qos(depth);
+    let resolve = |t: &str| {
+        config
+            .resolve(t)
+            .map_err(|e| NodeError::ros(format!("name '{t}'"), e))
+    };
+    // Topics are created under the DDS name of their fully qualified ROS name
+    // (names.rs), not through ros2-client's Name, which doubles the slash of a
+    // relative name in the root namespace.
     macro_rules! topic {
-        ($t:expr, $ty:expr, $qos:expr) => {
-            node.create_topic(&name($t)?, MessageTypeName::new($ty.0, $ty.1), $qos)
-                .map_err(|e| NodeError::ros(format!("topic '{}'", $t), format!("{e:?}")))?
-        };
+        ($t:expr, $ty:expr, $qos:expr) => {{
+            let fq = resolve($t)?;
+            let dds = names::topic_dds_name(&fq);
+            let ty = names::message_type_name($ty)
+                .map_err(|e| NodeError::ros(format!("topic '{fq}'"), e))?;
+            info!(ros_name = %fq, dds_topic = %dds, dds_type = %ty.dds_msg_type(), "topic");
+            context
+                .create_topic(dds, ty, $qos)
+                .map_err(|e| NodeError::ros(format!("topic '{fq}'"), format!("{e:?}")))?
+        }};
     }
     macro_rules! sub {
         ($ty:ty, $topic:expr, $qos:expr) => {
@@ -286,8 +320,8 @@ pub fn run_model_node(
         let static_qos = reliable_qos(100).durability(Durability::TransientLocal);
         let ts = topic!("/tf_static", type_names::TF_MESSAGE, &static_qos);
         Some((
-            sub!(TFMessage, t, sensor.clone()),
-            sub!(TFMessage, ts, static_qos),
+            sub!(TfMessage, t, sensor.clone()),
+            sub!(TfMessage, ts, static_qos),
         ))
     } else {
         None
@@ -332,16 +366,23 @@ pub fn run_model_node(
     let result_pub: Publisher<String> = publ!(String, result_t, cmd_qos.clone());
     let server: Option<Server<TriggerRequest, TriggerResponse>> = match &ad.service {
         Some(s) => {
+            // rclcpp's services default QoS: reliable, volatile, keep last 10.
             let q = reliable_qos(10);
+            let fq = resolve(s)?;
+            let n = names::absolute_client_name(&fq)
+                .map_err(|e| NodeError::ros(format!("service '{fq}'"), e))?;
+            let ty = names::service_type_name(type_names::TRIGGER)
+                .map_err(|e| NodeError::ros(format!("service '{fq}'"), e))?;
+            let (rq, rr) = names::service_dds_names(&fq);
+            let mapping = match ad.service_mapping {
+                ServiceMappingConfig::Cyclone => ServiceMapping::Cyclone,
+                ServiceMappingConfig::Enhanced => ServiceMapping::Enhanced,
+                ServiceMappingConfig::Basic => ServiceMapping::Basic,
+            };
+            info!(ros_name = %fq, request_topic = %rq, reply_topic = %rr, mapping = ?ad.service_mapping, "service");
             Some(
-                node.create_server(
-                    ServiceMapping::Enhanced,
-                    &name(s)?,
-                    &ServiceTypeName::new(type_names::TRIGGER.0, type_names::TRIGGER.1),
-                    q.clone(),
-                    q,
-                )
-                .map_err(|e| NodeError::ros(format!("service '{s}'"), format!("{e:?}")))?,
+                node.create_server(mapping, &n, &ty, q.clone(), q)
+                    .map_err(|e| NodeError::ros(format!("service '{fq}'"), format!("{e:?}")))?,
             )
         }
         None => None,
@@ -366,12 +407,12 @@ pub fn run_model_node(
         move |e: ros2_client::ReadError| Ev::ReadError(format!("{what}: {e:?}"))
     };
     if let Some((t, ts)) = &tf_subs {
-        streams
-            .push(Box::pin(t.async_stream().map(move |r| {
-                r.map(|(m, _)| Ev::Tf(m)).unwrap_or_else(rd("/tf"))
-            })));
+        streams.push(Box::pin(t.async_stream().map(move |r| {
+            r.map(|(m, _)| Ev::Tf(m, false)).unwrap_or_else(rd("/tf"))
+        })));
         streams.push(Box::pin(ts.async_stream().map(move |r| {
-            r.map(|(m, _)| Ev::Tf(m)).unwrap_or_else(rd("/tf_static"))
+            r.map(|(m, _)| Ev::Tf(m, true))
+                .unwrap_or_else(rd("/tf_static"))
         })));
     }
     for (i, s) in &pose_subs {
@@ -412,6 +453,7 @@ pub fn run_model_node(
 
     info!(node = %config.node_name, actuators = acts.len(), localhost_only = config.localhost_only, domain = config.domain_id, "LEAP node running");
     let mut s = NodeSummary::default();
+    let mut tf = TfTree::new();
     let mut state = AdaptState::Idle;
     let multi = total_pub.is_some();
 
@@ -423,7 +465,7 @@ pub fn run_model_node(
                    state: &mut AdaptState| {
         s.poses_in += 1;
         let a = &mut acts[i];
-        let extra = match (model.extra_dim(), a.servo) {
+        let extra = match (model.extra_dim(), a.servo_at(stamp.as_nanos())) {
             (0, _) => None,
             (_, Some(v)) => Some(v),
             (_, None) => {
@@ -438,7 +480,7 @@ pub fn run_model_node(
                         stamp,
                         frame_id: a.cfg.frame_id.clone(),
                     },
-                    wrench: msgs::Wrench::from_array(&w),
+                    wrench: msgs::Wrench::from_array(w),
                 };
                 if let Err(e) = wrench_pubs[i].publish(msg) {
                     warn!(actuator = %a.cfg.name, "publish failed: {e:?}");
@@ -477,7 +519,7 @@ pub fn run_model_node(
                 stamp,
                 frame_id: frame.clone(),
             },
-            wrench: msgs::Wrench::from_array(&total),
+            wrench: msgs::Wrench::from_array(total),
         };
         if p.publish(msg).is_ok() {
             s.totals_out += 1;
@@ -509,63 +551,97 @@ pub fn run_model_node(
     let run = async {
         while let Some(ev) = events.next().await {
             match ev {
-                Ev::Tf(m) => {
-                    let mut stamp = None;
+                Ev::Tf(m, from_static) => {
+                    let mut updated: Vec<&str> = Vec::with_capacity(m.transforms.len());
                     for tr in &m.transforms {
-                        let (p, c) = (strip(&tr.header.frame_id), strip(&tr.child_frame_id));
-                        for i in 0..acts.len() {
-                            let PoseSource::Tf { parent, child } = &acts[i].cfg.pose else {
-                                continue;
-                            };
-                            let inverse = if p == parent && c == child {
-                                false
-                            } else if p == child && c == parent {
-                                true
-                            } else {
-                                continue;
-                            };
-                            match pose_from_parts(&tr.transform.translation, &tr.transform.rotation)
-                            {
-                                Some(pose) => {
-                                    let pose = if inverse { pose.inverse() } else { pose };
-                                    publish(
-                                        &mut acts,
-                                        i,
-                                        tr.header.stamp,
-                                        pose,
-                                        &mut s,
-                                        &mut state,
-                                    );
-                                    stamp = Some(tr.header.stamp);
+                        match pose_from_parts(&tr.transform.translation, &tr.transform.rotation) {
+                            Some(pose) => {
+                                tf.set(
+                                    &tr.header.frame_id,
+                                    &tr.child_frame_id,
+                                    pose,
+                                    tr.header.stamp.as_nanos(),
+                                    from_static,
+                                );
+                                updated.push(strip_frame(&tr.child_frame_id));
+                            }
+                            None => s.dropped_nonfinite += 1,
+                        }
+                    }
+                    let mut any = None;
+                    for i in 0..acts.len() {
+                        let PoseSource::Tf { parent, child } = &acts[i].cfg.pose else {
+                            continue;
+                        };
+                        match tf.lookup(parent, child) {
+                            Ok(chain) => {
+                                if !chain.edges.iter().any(|e| updated.contains(&e.as_str())) {
+                                    continue;
                                 }
-                                None => s.dropped_nonfinite += 1,
+                                // A static edge arriving late does not repeat a dynamic stamp.
+                                if from_static && !chain.all_static {
+                                    continue;
+                                }
+                                let stamp = Time::from_nanos(
+                                    chain.newest_stamp_ns
+                                        + offset_ns(acts[i].cfg.pose_clock_offset_s),
+                                );
+                                publish(
+                                    &mut acts,
+                                    i,
+                                    stamp,
+                                    chain.t_parent_child,
+                                    &mut s,
+                                    &mut state,
+                                );
+                                any = Some(stamp);
+                            }
+                            Err(e) => {
+                                let touches = updated
+                                    .iter()
+                                    .any(|f| *f == strip_frame(parent) || *f == strip_frame(child));
+                                if touches && !acts[i].tf_warned {
+                                    acts[i].tf_warned = true;
+                                    warn!(actuator = %acts[i].cfg.name, "no pose yet from tf: {e} (logged once)");
+                                }
                             }
                         }
                     }
-                    if let (Some(t), true) = (stamp, multi) {
+                    if let (Some(t), true) = (any, multi) {
                         publish_total(&acts, t, &mut s);
                     }
                 }
-                Ev::PoseSt(i, m) => match pose_from_parts(&m.pose.position, &m.pose.orientation) {
-                    Some(pose) => {
-                        publish(&mut acts, i, m.header.stamp, pose, &mut s, &mut state);
-                        if multi {
-                            publish_total(&acts, m.header.stamp, &mut s);
+                Ev::PoseSt(i, m) => {
+                    match pose_from_parts(&m.pose.position.0, &m.pose.orientation) {
+                        Some(pose) => {
+                            let stamp = Time::from_nanos(
+                                m.header.stamp.as_nanos()
+                                    + offset_ns(acts[i].cfg.pose_clock_offset_s),
+                            );
+                            publish(&mut acts, i, stamp, pose, &mut s, &mut state);
+                            if multi {
+                                publish_total(&acts, stamp, &mut s);
+                            }
                         }
+                        None => s.dropped_nonfinite += 1,
                     }
-                    None => s.dropped_nonfinite += 1,
-                },
+                }
                 Ev::Joint(j, m) => {
                     for a in acts.iter_mut().filter(|a| a.servo_stream == Some(j)) {
-                        let joint = &a
+                        let servo = a
                             .cfg
                             .servo
                             .as_ref()
-                            .expect("servo stream implies servo config")
-                            .joint;
-                        if let Some(k) = m.name.iter().position(|n| n == joint) {
+                            .expect("servo stream implies servo config");
+                        let t_ns = m.header.stamp.as_nanos() + offset_ns(servo.clock_offset_s);
+                        if let Some(k) = m.name.iter().position(|n| *n == servo.joint) {
                             match m.position.get(k) {
-                                Some(v) if v.is_finite() => a.servo = Some(*v),
+                                Some(v) if v.is_finite() => {
+                                    if a.servo.len() == SERVO_HISTORY {
+                                        a.servo.pop_front();
+                                    }
+                                    a.servo.push_back((t_ns, *v));
+                                }
                                 _ => s.dropped_nonfinite += 1,
                             }
                         }
@@ -579,7 +655,11 @@ pub fn run_model_node(
                     }
                     if let AdaptState::Collecting(c) = &mut state {
                         if let Some(k) = c.targets.iter().position(|&t| t == i) {
-                            c.buffers[k].push_reference(m.header.stamp.as_secs_f64(), w);
+                            let t = Time::from_nanos(
+                                m.header.stamp.as_nanos()
+                                    + offset_ns(acts[i].cfg.reference_clock_offset_s),
+                            );
+                            c.buffers[k].push_reference(t.as_secs_f64(), w);
                             c.last_reference[k] = Instant::now();
                         }
                     }

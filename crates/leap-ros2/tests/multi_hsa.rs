@@ -15,7 +15,7 @@ use leap_ros2::{
     FixedTransform, NodeConfig, PoseSource, TotalConfig,
 };
 use rand::SeedableRng;
-use ros2_client::{MessageTypeName, Name, NodeName, NodeOptions};
+use ros2_client::{Name, NodeName, NodeOptions};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -33,6 +33,8 @@ fn actuator(name: &str, base: FixedTransform, dir: &std::path::Path) -> Actuator
         weights: None,
         weights_out: dir.join(format!("{name}.json")),
         base_in_common: base,
+        pose_clock_offset_s: 0.0,
+        reference_clock_offset_s: 0.0,
     }
 }
 
@@ -44,7 +46,7 @@ fn pose_msg(stamp: Time, p: &Pose) -> PoseStamped {
             frame_id: "base".into(),
         },
         pose: msgs::Pose {
-            position: t,
+            position: msgs::Point(t),
             orientation: q,
         },
     }
@@ -119,10 +121,10 @@ fn two_actuators_and_their_total() {
         .unwrap();
     let q = sensor_qos(5);
     let deep = sensor_qos(1000);
-    let topic = |n: &str, ty: (&str, &str)| {
+    let topic = |n: &str, ty: &str| {
         node.create_topic(
             &Name::parse(n).unwrap(),
-            MessageTypeName::new(ty.0, ty.1),
+            leap_ros2::names::message_type_name(ty).unwrap(),
             &q,
         )
         .unwrap()
@@ -212,7 +214,7 @@ fn two_actuators_and_their_total() {
         },
         &poses[0],
     );
-    bad.pose.position.x = f64::NAN;
+    bad.pose.position.0.x = f64::NAN;
     p0.publish(bad).unwrap();
     let s = Time {
         sec: 21,

@@ -13,7 +13,7 @@ mod common;
 use leap_method::{AdaptedPredictor, EnsembleWeights, Pose, Wrench};
 use leap_ros2::frames::parts_from_pose;
 use leap_ros2::msgs::{
-    Header, TFMessage, Time, Transform, TransformStamped, TriggerRequest, TriggerResponse,
+    Header, TfMessage, Time, Transform, TransformStamped, TriggerRequest, TriggerResponse,
     WrenchStamped,
 };
 use leap_ros2::netns::{reexec_in_private_netns, Netns};
@@ -21,7 +21,7 @@ use leap_ros2::{make_context, msgs, sensor_qos, uniform_weights};
 use rand::SeedableRng;
 use ros2_client::dds::ServiceMapping;
 use ros2_client::qos::{History, QosProfile, WhenFull};
-use ros2_client::{MessageTypeName, Name, NodeName, NodeOptions, ServiceTypeName};
+use ros2_client::{Name, NodeName, NodeOptions};
 use std::collections::BTreeMap;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
@@ -34,9 +34,9 @@ impl Drop for KillOnDrop {
     }
 }
 
-fn tf(stamp: Time, pose: &Pose) -> TFMessage {
+fn tf(stamp: Time, pose: &Pose) -> TfMessage {
     let (translation, rotation) = parts_from_pose(pose);
-    TFMessage {
+    TfMessage {
         transforms: vec![TransformStamped {
             header: Header {
                 stamp,
@@ -126,10 +126,10 @@ weights_out = "{}"
     let reliable = QosProfile::publisher_default()
         .reliability_reliable(WhenFull::DEFAULT)
         .history(History::KeepLast { depth: 10 });
-    let topic = |node: &ros2_client::dds::Node, n: &str, ty: (&str, &str), q: &QosProfile| {
+    let topic = |node: &ros2_client::dds::Node, n: &str, ty: &str, q: &QosProfile| {
         node.create_topic(
             &Name::parse(n).unwrap(),
-            MessageTypeName::new(ty.0, ty.1),
+            leap_ros2::names::message_type_name(ty).unwrap(),
             q,
         )
         .unwrap()
@@ -141,7 +141,7 @@ weights_out = "{}"
     let t_cmd = topic(&node, "/leap/adapt_command", tn::STRING, &reliable);
     let t_res = topic(&node, "/leap/adaptation_result", tn::STRING, &reliable);
     let pub_tf = node
-        .create_publisher::<TFMessage>(&t_tf, Some(sensor.clone()))
+        .create_publisher::<TfMessage>(&t_tf, Some(sensor.clone()))
         .unwrap();
     let pub_ft = node
         .create_publisher::<WrenchStamped>(&t_ft, Some(sensor.clone()))
@@ -157,9 +157,9 @@ weights_out = "{}"
         .unwrap();
     let client = node
         .create_client::<TriggerRequest, TriggerResponse>(
-            ServiceMapping::Enhanced,
+            ServiceMapping::Cyclone,
             &Name::parse("/leap/adapt").unwrap(),
-            &ServiceTypeName::new(tn::TRIGGER.0, tn::TRIGGER.1),
+            &leap_ros2::names::service_type_name(tn::TRIGGER).unwrap(),
             reliable.clone(),
             reliable.clone(),
         )
@@ -265,7 +265,7 @@ weights_out = "{}"
                     stamp: st,
                     frame_id: "ft_sensor".into(),
                 },
-                wrench: msgs::Wrench::from_array(&problem.wrench(&damaged, &poses[next])),
+                wrench: msgs::Wrench::from_array(problem.wrench(&damaged, &poses[next])),
             })
             .unwrap();
         next += 1;
@@ -345,7 +345,7 @@ weights_out = "{}"
                     stamp: st,
                     frame_id: "ft_sensor".into(),
                 },
-                wrench: msgs::Wrench::from_array(&problem.wrench(&damaged, &poses[next])),
+                wrench: msgs::Wrench::from_array(problem.wrench(&damaged, &poses[next])),
             })
             .unwrap();
         next += 1;

@@ -4,9 +4,25 @@
 use leap_method::synthetic::SyntheticProblem;
 use leap_method::{Activation, EnsembleConfig, LeapModel, ModelConfig, NoProgress, TrainConfig};
 
+#[allow(dead_code)]
 pub fn tiny_model() -> (LeapModel, SyntheticProblem) {
+    tiny(false)
+}
+
+/// The same with a servo-angle input (extra dimension 1), so the node needs JointState.
+#[allow(dead_code)]
+pub fn tiny_servo_model() -> (LeapModel, SyntheticProblem) {
+    tiny(true)
+}
+
+fn tiny(servo: bool) -> (LeapModel, SyntheticProblem) {
     let problem = SyntheticProblem::new(4, 1, 7);
-    let data = problem.campaign(2, 300, 1);
+    let mut data = problem.campaign(2, 300, 1);
+    if servo {
+        for r in &mut data {
+            r.extra = Some(r.poses.iter().map(|p| 3.0 * p.translation.z).collect());
+        }
+    }
     let model_cfg = ModelConfig {
         latent_dim: 2,
         encoder_hidden: vec![8],

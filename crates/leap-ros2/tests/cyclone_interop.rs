@@ -1,0 +1,358 @@
+//! Interoperability with a DDS implementation this project did not write:
+//! Eclipse Cyclone DDS (what rmw_cyclonedds_cpp, a common ROS 2 middleware,
+//! is built on), through its Python package, against the node binary, inside
+//! a private network namespace this test creates (see `leap_ros2::netns`).
+//!
+//! The peer (tests/cyclone_peer.py) uses the ROS 2 DDS names and types it
+//! would see from any rclcpp node (`rt/leap/wrench`,
+//! `geometry_msgs::msg::dds_::WrenchStamped_`, ...) while the node is
+//! configured with the relative names of the example configuration in the
+//! root namespace, which is where the double-slash bug hid. The peer
+//! publishes the top pose as a chain `hsa_base -> mid` (on /tf_static,
+//! transient local, before the node starts) and `mid -> hsa_top` (on /tf),
+//! servo JointStates one sample ahead and stamped with another clock, and
+//! reference F/T wrenches stamped 40 ms late; it calls the `leap/adapt`
+//! Trigger service with rmw_cyclonedds's request header and reads the result
+//! topic. This test then checks every wrench against leap-method's prediction
+//! for the same pose and servo angle (before and after adaptation), the
+//! clock offsets (output stamps shifted, F/T paired only if its offset is
+//! applied), the service reply and its request id.
+//!
+//! `cyclonedds` is installed under cargo's target dir with pip when python3
+//! cannot import it (before entering the namespace, which has no network).
+//! LEAP_SKIP_DDS_TESTS=1 skips the test with a printed reason.
+
+mod common;
+
+use leap_method::{AdaptedPredictor, EnsembleWeights, Pose, Wrench};
+use leap_ros2::frames::parts_from_pose;
+use leap_ros2::netns::{reexec_in_private_netns, Netns, INNER_ENV, SKIP_ENV};
+use leap_ros2::uniform_weights;
+use nalgebra::{Isometry3, Vector3};
+use rand::SeedableRng;
+use serde_json::{json, Value};
+use std::path::Path;
+use std::process::{Child, Command, Stdio};
+use std::time::Instant;
+
+const PYTHONPATH_ENV: &str = "LEAP_CYCLONE_PYTHONPATH";
+const T0_NS: i64 = 1_765_000_000_000_000_000;
+const PERIOD_NS: i64 = 5_000_000;
+const POSE_OFFSET_S: f64 = 0.25;
+const FT_LAG_NS: i64 = 40_000_000;
+const SERVO_LEAD_NS: i64 = 100_000_000;
+
+struct KillOnDrop(Child);
+impl Drop for KillOnDrop {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+/// A PYTHONPATH under which python3 imports cyclonedds (empty: it already does).
+fn ensure_cyclonedds() -> Result<String, String> {
+    let imports = |path: &str| {
+        Command::new("python3")
+            .args(["-c", "import cyclonedds.domain"])
+            .env("PYTHONPATH", path)
+            .output()
+            .map(|o| o.status.success())
+    };
+    match imports("") {
+        Ok(true) => return Ok(String::new()),
+        Ok(false) => {}
+        Err(e) => return Err(format!("cannot run python3 ({e})")),
+    }
+    let target = Path::new(env!("CARGO_TARGET_TMPDIR")).join("pydeps-cyclonedds");
+    let path = target.display().to_string();
+    if matches!(imports(&path), Ok(true)) {
+        return Ok(path);
+    }
+    eprintln!("installing the cyclonedds Python package under {path} (pip)...");
+    let out = Command::new("python3")
+        .args([
+            "-m",
+            "pip",
+            "install",
+            "--quiet",
+            "--disable-pip-version-check",
+            "--target",
+        ])
+        .arg(&target)
+        .arg("cyclonedds>=0.10")
+        .output()
+        .map_err(|e| format!("cannot run python3 -m pip ({e})"))?;
+    if !out.status.success() {
+        return Err(format!(
+            "`pip install cyclonedds` failed (is PyPI reachable?): {}",
+            String::from_utf8_lossy(&out.stderr)
+        ));
+    }
+    if !matches!(imports(&path), Ok(true)) {
+        return Err(format!(
+            "cyclonedds installed under {path} but does not import"
+        ));
+    }
+    Ok(path)
+}
+
+fn servo_of(k: usize) -> f64 {
+    0.4 * (k as f64 * 0.37).sin()
+}
+
+fn close(a: &[f64], b: &Wrench) -> bool {
+    a.iter()
+        .zip(b)
+        .all(|(x, y)| (x - y).abs() <= 1e-6 * (1.0 + y.abs()))
+}
+
+/// The sample index of an output stamp (shifted by the pose clock offset).
+fn index_of(stamp_ns: i64, n: usize) -> usize {
+    let k = (stamp_ns - T0_NS - (POSE_OFFSET_S * 1e9).round() as i64) / PERIOD_NS;
+    k as usize % n
+}
+
+#[test]
+fn cyclone_dds_peer_talks_to_the_node() {
+    let skip = std::env::var(SKIP_ENV).map(|v| v == "1").unwrap_or(false);
+    if skip {
+        eprintln!("skipped: {SKIP_ENV}=1 (the Cyclone DDS interoperability test did not run)");
+        return;
+    }
+    if std::env::var_os(INNER_ENV).is_none() {
+        match ensure_cyclonedds() {
+            Ok(p) => std::env::set_var(PYTHONPATH_ENV, p),
+            Err(e) => panic!(
+                "\n*** the Cyclone DDS interoperability test cannot get its peer: {e}\n\
+                 *** install it with `python3 -m pip install cyclonedds`, or set {SKIP_ENV}=1 to skip\n"
+            ),
+        }
+    }
+    match reexec_in_private_netns(&[
+        "cyclone_dds_peer_talks_to_the_node",
+        "--exact",
+        "--nocapture",
+        "--test-threads=1",
+    ]) {
+        Ok(Netns::Inside) => {}
+        Ok(Netns::RanInside) => return,
+        Ok(Netns::Skipped) => {
+            eprintln!("skipped: {SKIP_ENV}=1");
+            return;
+        }
+        Err(e) => panic!("{e}"),
+    }
+    let t0 = Instant::now();
+    let dir = tempfile::tempdir().unwrap();
+    let (model, problem) = common::tiny_servo_model();
+    assert_eq!(model.extra_dim(), 1);
+    let model_dir = dir.path().join("model");
+    model.save(&model_dir).unwrap();
+    let weights_out = dir.path().join("adapted.json");
+
+    // The pose chain hsa_base -> mid (static) -> hsa_top (dynamic).
+    let t_base_mid = Isometry3::new(Vector3::new(0.0, 0.0, 0.02), Vector3::new(0.0, 0.0, 0.4));
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+    let poses: Vec<Pose> = leap_method::synthetic::SyntheticProblem::poses(1500, &mut rng);
+    let damaged = vec![false, true, false, false];
+    let part = |p: &Pose| {
+        let (t, q) = parts_from_pose(p);
+        vec![t.x, t.y, t.z, q.x, q.y, q.z, q.w]
+    };
+    let samples: Vec<Value> = poses
+        .iter()
+        .enumerate()
+        .map(|(k, p)| {
+            json!({
+                "t_mid_top": part(&(t_base_mid.inverse() * p)),
+                "servo": servo_of(k),
+                "reference": problem.wrench(&damaged, p).to_vec(),
+            })
+        })
+        .collect();
+    let spec = json!({
+        "frames": ["hsa_base", "mid", "hsa_top"],
+        "t_base_mid": part(&t_base_mid),
+        "t0_ns": T0_NS,
+        "period_ns": PERIOD_NS,
+        "ft_lag_ns": FT_LAG_NS,
+        "servo_lead_ns": SERVO_LEAD_NS,
+        "pose_offset_ns": (POSE_OFFSET_S * 1e9).round() as i64,
+        "joint": "servo0",
+        "phase1": 200,
+        "phase3": 100,
+        "samples": samples,
+    });
+    let spec_path = dir.path().join("spec.json");
+    std::fs::write(&spec_path, spec.to_string()).unwrap();
+
+    // The example configuration's names (relative, root namespace) plus the chain, servo and offsets.
+    let cfg = format!(
+        r#"
+node_name = "leap_wrench"
+namespace = "/"
+localhost_only = true
+[adaptation]
+window_s = 1.5
+reference_timeout_s = 0.5
+align_tolerance_s = 0.001
+service = "leap/adapt"
+command_topic = "leap/adapt_command"
+result_topic = "leap/adaptation_result"
+service_mapping = "cyclone"
+[[actuators]]
+name = "hsa0"
+pose = {{ tf = {{ parent = "hsa_base", child = "hsa_top" }} }}
+servo = {{ topic = "/joint_states", joint = "servo0", clock_offset_s = {servo_off} }}
+output_topic = "leap/wrench"
+frame_id = "hsa_base"
+reference_topic = "ft_sensor/wrench"
+weights_out = "{w}"
+pose_clock_offset_s = {POSE_OFFSET_S}
+reference_clock_offset_s = {ref_off}
+"#,
+        servo_off = POSE_OFFSET_S - SERVO_LEAD_NS as f64 * 1e-9,
+        ref_off = POSE_OFFSET_S + FT_LAG_NS as f64 * 1e-9,
+        w = weights_out.display(),
+    );
+    let cfg_path = dir.path().join("node.toml");
+    std::fs::write(&cfg_path, cfg).unwrap();
+
+    // The peer starts first: its /tf_static sample must reach the node by durability.
+    let out_path = dir.path().join("peer_out.json");
+    let peer_log = dir.path().join("peer.log");
+    let peer = Command::new("python3")
+        .arg(Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/cyclone_peer.py"))
+        .arg(&spec_path)
+        .arg(&out_path)
+        .env(
+            "PYTHONPATH",
+            std::env::var(PYTHONPATH_ENV).unwrap_or_default(),
+        )
+        // Cyclone in the namespace: loopback only, multicast on it.
+        .env(
+            "CYCLONEDDS_URI",
+            "<CycloneDDS><Domain><General><Interfaces><NetworkInterface name=\"lo\" multicast=\"true\"/></Interfaces></General></Domain></CycloneDDS>",
+        )
+        .stdout(Stdio::from(std::fs::File::create(&peer_log).unwrap()))
+        .stderr(Stdio::from(
+            std::fs::File::options()
+                .append(true)
+                .open(&peer_log)
+                .unwrap(),
+        ))
+        .spawn()
+        .expect("python3 starts");
+    let mut peer = KillOnDrop(peer);
+    std::thread::sleep(std::time::Duration::from_millis(500));
+    let log_path = dir.path().join("node.log");
+    let node = Command::new(env!("CARGO_BIN_EXE_leap-ros2-node"))
+        .arg("--model")
+        .arg(&model_dir)
+        .arg("--config")
+        .arg(&cfg_path)
+        .stderr(Stdio::from(std::fs::File::create(&log_path).unwrap()))
+        .spawn()
+        .expect("node binary starts");
+    let _node = KillOnDrop(node);
+
+    let deadline = Instant::now() + std::time::Duration::from_secs(45);
+    let status = loop {
+        if let Some(s) = peer.0.try_wait().unwrap() {
+            break s;
+        }
+        assert!(
+            Instant::now() < deadline,
+            "the Cyclone peer did not finish in 45 s"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    };
+    let logs = || {
+        format!(
+            "peer log:\n{}\nnode log:\n{}",
+            std::fs::read_to_string(&peer_log).unwrap_or_default(),
+            std::fs::read_to_string(&log_path).unwrap_or_default()
+        )
+    };
+    assert!(
+        status.success(),
+        "Cyclone peer failed: {status}\n{}",
+        logs()
+    );
+    let out: Value = serde_json::from_str(&std::fs::read_to_string(&out_path).unwrap()).unwrap();
+    let node_log = std::fs::read_to_string(&log_path).unwrap();
+    assert!(
+        node_log.contains("dds_topic=rt/leap/wrench") && !node_log.contains("rt//"),
+        "DDS names in the node log:\n{node_log}"
+    );
+
+    // Phase 1: every wrench equals leap-method's prediction for the pose and servo angle.
+    let uniform = uniform_weights(&model).unwrap();
+    let mut before = AdaptedPredictor::new(&model, &uniform).unwrap();
+    let check = |phase: &str, sent_key: &str, pred: &mut AdaptedPredictor, min: usize| {
+        let sent = out[sent_key].as_array().unwrap();
+        let got = out[phase].as_object().unwrap();
+        assert!(
+            got.len() >= min,
+            "{phase}: {} wrenches for {} poses\n{}",
+            got.len(),
+            sent.len(),
+            logs()
+        );
+        let shift = (POSE_OFFSET_S * 1e9).round() as i64;
+        let sent: Vec<i64> = sent.iter().map(|v| v.as_i64().unwrap()).collect();
+        for (k, v) in got {
+            let stamp: i64 = k.parse().unwrap();
+            assert!(
+                sent.contains(&(stamp - shift)),
+                "{phase}: output stamp {stamp} is not a published pose stamp + {POSE_OFFSET_S} s"
+            );
+            let v = v.as_array().unwrap();
+            assert_eq!(v[0], "hsa_base");
+            let w: Vec<f64> = v[1..].iter().map(|x| x.as_f64().unwrap()).collect();
+            let i = index_of(stamp, poses.len());
+            let expect = pred.predict(&poses[i], Some(servo_of(i))).unwrap();
+            assert!(
+                close(&w, &expect),
+                "{phase}, sample {i}: Cyclone received {w:?}, leap-method predicts {expect:?}"
+            );
+        }
+        got.len()
+    };
+    let n1 = check("phase1", "phase1_sent", &mut before, 196);
+
+    // The service: answered with rmw_cyclonedds's header echoed and the result JSON.
+    let reply = &out["reply"];
+    assert_eq!(reply["success"], true, "{reply}\n{}", logs());
+    assert_eq!(reply["client_guid"].as_u64(), Some(0x1234_5678_9ABC_DEF0));
+    assert_eq!(reply["sequence_number"].as_i64(), Some(1));
+    let doc: Value = serde_json::from_str(reply["message"].as_str().unwrap()).unwrap();
+    let act = &doc["actuators"][0];
+    assert_eq!(act["ok"], true, "{doc}");
+    assert!(act["samples"].as_u64().unwrap() >= 150, "F/T paired: {act}");
+    let topic_doc: Value = serde_json::from_str(
+        out["result_topic"][0]
+            .as_str()
+            .expect("result also on leap/adaptation_result"),
+    )
+    .unwrap();
+    assert_eq!(topic_doc, doc);
+
+    // Phase 3: the adapted weights are in use.
+    let adapted = EnsembleWeights::load(&weights_out).expect("weights file written");
+    assert_ne!(adapted.weights, uniform.weights);
+    let mut after = AdaptedPredictor::new(&model, &adapted).unwrap();
+    let n3 = check("phase3", "phase3_sent", &mut after, 98);
+
+    let lat = &out["latency_s"];
+    eprintln!(
+        "Cyclone peer: {n1}/200 and {n3}/100 wrenches equal to leap-method; service answered in {:.2} s; \
+         tf publish -> wrench receive latency median {:.2} ms, p99 {:.2} ms over {} samples; test {:.1} s",
+        out["service_s"].as_f64().unwrap_or(f64::NAN),
+        lat["median"].as_f64().unwrap_or(f64::NAN) * 1e3,
+        lat["p99"].as_f64().unwrap_or(f64::NAN) * 1e3,
+        lat["n"],
+        t0.elapsed().as_secs_f64()
+    );
+}
