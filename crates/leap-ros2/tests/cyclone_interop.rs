@@ -252,6 +252,8 @@ reference_clock_offset_s = {ref_off}
         .arg(&model_dir)
         .arg("--config")
         .arg(&cfg_path)
+        .env("NO_COLOR", "1")
+        .env("RUST_LOG", "info,rustdds=warn")
         .stderr(Stdio::from(std::fs::File::create(&log_path).unwrap()))
         .spawn()
         .expect("node binary starts");

@@ -232,9 +232,17 @@ def main():
 
     phase1 = []
     for _ in range(spec["phase1"]):
-        phase1.append(send(i, False))
+        t_step = time.perf_counter()
+        ns = send(i, False)
+        phase1.append(ns)
         i += 1
-        time.sleep(spec["period_ns"] * 1e-9)
+        # Poll until this pose's wrench is back (latency), then keep the 200 Hz pace.
+        key = ns + spec["pose_offset_ns"]
+        while key not in received and time.perf_counter() - t_step < 0.02:
+            drain()
+        rest = spec["period_ns"] * 1e-9 - (time.perf_counter() - t_step)
+        if rest > 0:
+            time.sleep(rest)
         drain()
     time.sleep(0.3)
     drain()
