@@ -30,12 +30,28 @@ pub struct NodeConfig {
     /// Keep-last depth of the sensor-data subscriptions and publishers.
     #[serde(default = "default_depth")]
     pub qos_depth: usize,
+    /// QoS of the published wrenches: "reliable" (the default: matched by every
+    /// subscriber, including rclcpp's default reliable ones and `ros2 topic echo`)
+    /// or "sensor_data" (best effort: only best-effort subscribers match).
+    #[serde(default)]
+    pub output_qos: OutputQos,
     #[serde(default)]
     pub adaptation: AdaptationConfig,
     /// Summed wrench of all actuators (published only with more than one).
     #[serde(default)]
     pub total: Option<TotalConfig>,
     pub actuators: Vec<ActuatorConfig>,
+}
+
+/// Reliability of the wrench publishers. A reliable writer matches reliable and
+/// best-effort readers alike, so it is the default; best effort saves the
+/// resends on a lossy link but is invisible to reliable subscribers.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum OutputQos {
+    #[default]
+    Reliable,
+    SensorData,
 }
 
 /// How an adaptation window is requested, collected and reported.
@@ -246,6 +262,7 @@ impl NodeConfig {
             domain_id: 0,
             localhost_only: false,
             qos_depth: default_depth(),
+            output_qos: OutputQos::default(),
             adaptation: AdaptationConfig::default(),
             total: None,
             actuators: vec![ActuatorConfig {

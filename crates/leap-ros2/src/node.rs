@@ -278,6 +278,10 @@ pub fn run_model_node(
 
     let depth = config.qos_depth;
     let sensor = sensor_qos(depth);
+    let output_qos = match config.output_qos {
+        crate::config::OutputQos::Reliable => reliable_qos(depth),
+        crate::config::OutputQos::SensorData => sensor.clone(),
+    };
     let resolve = |t: &str| {
         config
             .resolve(t)
@@ -338,8 +342,8 @@ pub fn run_model_node(
             let t = topic!(r, type_names::WRENCH_STAMPED, &sensor);
             ref_subs.push((i, sub!(WrenchStamped, t, sensor.clone())));
         }
-        let t = topic!(&a.cfg.output_topic, type_names::WRENCH_STAMPED, &sensor);
-        wrench_pubs.push(publ!(WrenchStamped, t, sensor.clone()));
+        let t = topic!(&a.cfg.output_topic, type_names::WRENCH_STAMPED, &output_qos);
+        wrench_pubs.push(publ!(WrenchStamped, t, output_qos.clone()));
     }
     let mut servo_subs = Vec::new();
     for (j, s) in servo_topics.iter().enumerate() {
@@ -348,8 +352,11 @@ pub fn run_model_node(
     }
     let total_pub = match (&config.total, acts.len() > 1) {
         (Some(tc), true) => {
-            let t = topic!(&tc.topic, type_names::WRENCH_STAMPED, &sensor);
-            Some((publ!(WrenchStamped, t, sensor.clone()), tc.frame_id.clone()))
+            let t = topic!(&tc.topic, type_names::WRENCH_STAMPED, &output_qos);
+            Some((
+                publ!(WrenchStamped, t, output_qos.clone()),
+                tc.frame_id.clone(),
+            ))
         }
         _ => None,
     };

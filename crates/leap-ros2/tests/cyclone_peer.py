@@ -169,7 +169,8 @@ def main():
     w_tf = DataWriter(dp, t_tf, qos=qos_tf())
     w_ft = DataWriter(dp, t_ft, qos=qos_sensor())
     w_js = DataWriter(dp, t_js, qos=qos_sensor())
-    r_out = DataReader(dp, t_out, qos=qos_sensor(4000))
+    # A reliable reader, as rclcpp's default subscription is: it matches only a reliable writer.
+    r_out = DataReader(dp, t_out, qos=qos_reliable(4000))
     r_res = DataReader(dp, t_res, qos=qos_reliable())
     w_rq = DataWriter(dp, t_rq, qos=qos_reliable())
     r_rr = DataReader(dp, t_rr, qos=qos_reliable())
