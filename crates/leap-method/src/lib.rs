@@ -29,6 +29,7 @@ pub mod progress;
 pub mod scheme;
 pub mod synthetic;
 pub mod train;
+pub mod trust;
 
 #[cfg(test)]
 mod gradcheck;
@@ -49,6 +50,10 @@ pub use predict::{predict_adapted, AdaptedPredictor};
 pub use progress::{NoProgress, Progress};
 pub use scheme::DamageScheme;
 pub use train::{LabelledRecording, TrainConfig, TrainingSummary};
+pub use trust::{
+    adapt_guarded, judge_weights, predict_adapted_with_std, GuardConfig, GuardedAdaptation,
+    Judgement, Posterior, TrustedWeights, Verdict,
+};
 
 /// Transform of the actuator's top in its base frame (metres, radians).
 pub type Pose = nalgebra::Isometry3<f64>;

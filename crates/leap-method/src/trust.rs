@@ -1,0 +1,1047 @@
+//! Do no harm: new ensemble weights are judged on the adaptation window itself
+//! before they replace the weights in use, and every prediction gets a standard
+//! deviation from the posterior over the weights.
+//!
+//! Why: a well-conditioned window can still be fitted with 30 weights that follow
+//! its noise or only hold on the poses it happened to visit; on a fresh recording
+//! they can be worse than the weights that were there (a vertical cut 4x worse after
+//! adaptation). Nothing in the window's in-sample residual shows it. So, using only
+//! the window:
+//!
+//! * **Excitation and coverage.** The pose features are standardised by the
+//!   training campaign's statistics (stored in every model bundle); per feature, the
+//!   window's spread relative to the campaign's says which motions it holds, and the
+//!   fraction of samples beyond `outside_sigma` campaign standard deviations says
+//!   whether it is far outside the training poses.
+//! * **Effective number of independent samples.** 100 Hz samples of a hand-driven
+//!   motion are nearly copies of their neighbours. The integrated autocorrelation
+//!   time `tau = 1 + 2 sum_k rho_k` (Sokal's automatic window: stop at lag `5 tau`)
+//!   of each excited pose feature counts how many samples one independent look at
+//!   the motion is worth; `n_eff = n / max tau`.
+//! * **Conditioning** of each component's member matrix `Y_c`.
+//! * **A held-out check, blocked in time.** The window is cut into `folds`
+//!   contiguous blocks. For each block, the candidate solve (ridge towards the
+//!   previous weights, its penalty chosen by an inner blocked cross-validation over
+//!   the other blocks alone) is fitted on the other blocks and scored on it, and the
+//!   weights in use are scored on the same block. A component takes the new weights
+//!   only when they beat the weights in use on held-out time by `accept_margin`;
+//!   otherwise it keeps the weights in use. Components are judged apart because the
+//!   weights are per component: a window can carry the axial force and not the
+//!   bending torques.
+//!
+//! Shrinking towards the previous weights (not towards the uniform ensemble) makes the
+//! candidate a Bayesian update of what is known: a large penalty means "the window
+//! says nothing new", which is exactly the weights in use.
+//!
+//! **Posterior and predictive standard deviation.** Per component, the ridge solve is
+//! the posterior mean of Bayesian linear regression with a Gaussian prior centred on
+//! the previous weights; its covariance is `tau_r sigma^2 (G + lambda I)^-1`, where
+//! `sigma^2 = RSS / (n - df)` and `tau_r`, the residuals' integrated autocorrelation
+//! time, corrects the Gram matrix for the samples not being independent. The noise
+//! part of the predictive variance is fitted to the *held-out* residuals of the
+//! blocked check (what an error on unseen time looks like), heteroscedastically with
+//! the members' spread `s_c(x)^2` (their variance at the pose: large where the members
+//! disagree, i.e. where damage matters and the window's information is thin):
+//! `v_c ((1 - rho_c) + rho_c s_c(x)^2 / mean s_c^2)`, with `v_c` and `rho_c` in [0, 1]
+//! chosen by Gaussian likelihood of the held-out residuals. The predictive variance is
+//! that plus `y_c(x)^T Cov_c y_c(x)`.
+
+use crate::adapt::{ensemble_forward, AdaptTimings, EnsembleWeights, WEIGHTS_FORMAT_VERSION};
+use crate::bundle::write_atomic;
+use crate::features::{build_inputs, check_wrenches, WRENCH_DIM};
+use crate::{LeapError, LeapModel, Pose, Window, Wrench};
+use nalgebra::{DMatrix, DVector, SymmetricEigen};
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+use std::time::Instant;
+
+const COMPONENT: [&str; 6] = ["fx", "fy", "fz", "tx", "ty", "tz"];
+
+/// Thresholds of the judgement (see the module docs).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct GuardConfig {
+    /// Contiguous time blocks of the held-out check.
+    pub folds: usize,
+    /// Fewer independent samples than this: `insufficient_excitation`.
+    pub min_effective_samples: f64,
+    /// A pose feature counts as excited when its spread in the window is at least
+    /// this fraction of its spread over the training campaign.
+    pub min_feature_excitation: f64,
+    /// Fewer excited pose features than this: `insufficient_excitation`.
+    pub min_excited_features: usize,
+    /// A sample is outside the training poses when a standardised feature exceeds this.
+    pub outside_sigma: f64,
+    /// More samples outside the training poses than this fraction: `outside_training_poses`.
+    pub max_outside_fraction: f64,
+    /// New weights replace a component's weights in use only when their held-out MSE is
+    /// below `(1 - accept_margin)` times that of the weights in use.
+    pub accept_margin: f64,
+    /// Shrink towards the previous weights (default) or towards the uniform ensemble.
+    pub shrink_to_previous: bool,
+    /// Write the candidate weights even when the window is refused (the CLI's `--force`).
+    pub force: bool,
+}
+
+impl Default for GuardConfig {
+    fn default() -> Self {
+        GuardConfig {
+            folds: 5,
+            min_effective_samples: 10.0,
+            min_feature_excitation: 0.1,
+            min_excited_features: 6,
+            outside_sigma: 4.0,
+            max_outside_fraction: 0.2,
+            accept_margin: 0.02,
+            shrink_to_previous: true,
+            force: false,
+        }
+    }
+}
+
+/// What happened to the weights in use.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Verdict {
+    /// Every component took the new weights.
+    Accepted,
+    /// Some components took the new weights; the others kept the weights in use.
+    PartiallyAccepted,
+    /// The new weights were no better on held-out time: the weights in use stay.
+    KeptPrevious,
+    /// The window cannot support 6 x K weights (too short, constant, one motion).
+    InsufficientExcitation,
+    /// The window is far outside the poses the model was trained on.
+    OutsideTrainingPoses,
+}
+
+impl Verdict {
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            Verdict::Accepted => "accepted",
+            Verdict::PartiallyAccepted => "partially_accepted",
+            Verdict::KeptPrevious => "kept_previous",
+            Verdict::InsufficientExcitation => "insufficient_excitation",
+            Verdict::OutsideTrainingPoses => "outside_training_poses",
+        }
+    }
+
+    /// The window itself was refused (the CLI exits non-zero unless `--force`).
+    pub fn is_refusal(&self) -> bool {
+        matches!(
+            self,
+            Verdict::InsufficientExcitation | Verdict::OutsideTrainingPoses
+        )
+    }
+}
+
+impl std::fmt::Display for Verdict {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+/// Figures of the window behind the verdict.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct WindowAssessment {
+    pub samples: usize,
+    /// Per input feature: window standard deviation / training campaign's.
+    pub feature_excitation: Vec<f64>,
+    pub excited_features: usize,
+    /// Largest integrated autocorrelation time (samples) over the excited features.
+    pub autocorrelation_time_samples: f64,
+    /// `samples / autocorrelation_time_samples`.
+    pub effective_samples: f64,
+    /// Fraction of samples with a standardised feature beyond `outside_sigma`.
+    pub outside_fraction: f64,
+    /// Condition number of `Y_c` per component (1e300 stands for singular).
+    pub condition_number: [f64; 6],
+}
+
+/// The held-out check of one wrench component.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ComponentCheck {
+    pub component: String,
+    /// Held-out MSE (SI) over the blocks of the candidate solve (None: the window is too
+    /// short to hold a block out).
+    pub heldout_mse_new: Option<f64>,
+    /// MSE (SI) of the weights in use on the same blocks.
+    pub heldout_mse_previous: f64,
+    /// Ridge penalty (towards the prior) of the candidate on the whole window; 0 = plain LS.
+    pub lambda: f64,
+    /// The component now uses the candidate weights.
+    pub accepted: bool,
+}
+
+/// The verdict with its reasons and figures (stored in the weights file).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Judgement {
+    pub verdict: Verdict,
+    /// The candidate was written although the window was refused.
+    pub forced: bool,
+    pub reasons: Vec<String>,
+    pub window: WindowAssessment,
+    /// Empty when the window was refused before any fit.
+    pub components: Vec<ComponentCheck>,
+}
+
+/// Posterior of one component's weights and its noise model.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ComponentPosterior {
+    /// `K x K` row-major covariance of the weights (SI^2 per weight^2: unit-free).
+    pub covariance: Vec<f64>,
+    /// Noise variance scale `v_c` (SI^2).
+    pub noise_var: f64,
+    /// Share `rho_c` of the noise that scales with the members' spread.
+    pub spread_share: f64,
+    /// Mean over the window of the members' variance `s_c^2` (SI^2).
+    pub mean_member_var: f64,
+    /// Integrated autocorrelation time of the residuals (samples).
+    pub residual_autocorrelation_time: f64,
+}
+
+/// Everything needed for a predictive standard deviation per component.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Posterior {
+    pub components: Vec<ComponentPosterior>,
+}
+
+/// A weights file with its verdict and posterior. The weights' own fields are
+/// flattened, so [`EnsembleWeights::load`] reads these files too, and this type reads
+/// plain weights files (verdict and posterior then absent).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TrustedWeights {
+    #[serde(flatten)]
+    pub weights: EnsembleWeights,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub verdict: Option<Verdict>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub judgement: Option<Judgement>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub posterior: Option<Posterior>,
+}
+
+impl TrustedWeights {
+    /// Weights without a verdict or posterior.
+    pub fn plain(weights: EnsembleWeights) -> TrustedWeights {
+        TrustedWeights {
+            weights,
+            verdict: None,
+            judgement: None,
+            posterior: None,
+        }
+    }
+
+    /// The uniform ensemble `1/K` (the ensemble mean): what is in use before any adaptation.
+    pub fn uniform(model: &LeapModel) -> Result<TrustedWeights, LeapError> {
+        let ens = model.ensemble().ok_or(LeapError::NoEnsemble)?;
+        Ok(TrustedWeights::plain(EnsembleWeights {
+            format_version: WEIGHTS_FORMAT_VERSION,
+            scheme_name: model.scheme.name.clone(),
+            scheme_dim: model.scheme.dim,
+            model_fingerprint: model.fingerprint(),
+            members: ens.k,
+            weights: vec![[1.0 / ens.k as f64; 6]; ens.k],
+        }))
+    }
+
+    /// JSON, written to a temporary file in the same folder and renamed.
+    pub fn save(&self, path: &Path) -> Result<(), LeapError> {
+        let bytes = serde_json::to_vec_pretty(self)
+            .map_err(|e| LeapError::file(path, format!("cannot serialise weights: {e}")))?;
+        write_atomic(path, &bytes)
+    }
+
+    /// Reads a weights file (with or without verdict and posterior) and checks it as
+    /// [`EnsembleWeights::load`] does.
+    pub fn load(path: &Path) -> Result<TrustedWeights, LeapError> {
+        // The plain loader checks version, shape and finiteness.
+        EnsembleWeights::load(path)?;
+        let bytes = std::fs::read(path).map_err(|e| LeapError::io(path, e))?;
+        let w: TrustedWeights = serde_json::from_slice(&bytes)
+            .map_err(|e| LeapError::file(path, format!("not an ensemble weights file: {e}")))?;
+        if let Some(p) = &w.posterior {
+            let k = w.weights.members;
+            let bad = p.components.len() != WRENCH_DIM
+                || p.components.iter().any(|c| {
+                    c.covariance.len() != k * k
+                        || c.covariance.iter().any(|v| !v.is_finite())
+                        || !(c.noise_var.is_finite() && c.noise_var >= 0.0)
+                        || !(0.0..=1.0).contains(&c.spread_share)
+                        || !(c.mean_member_var.is_finite() && c.mean_member_var >= 0.0)
+                });
+            if bad {
+                return Err(LeapError::file(
+                    path,
+                    format!(
+                        "posterior must hold 6 components, each a finite {k} x {k} covariance, \
+                         a noise variance >= 0 and a spread share in [0, 1]"
+                    ),
+                ));
+            }
+        }
+        Ok(w)
+    }
+}
+
+/// Result of [`adapt_guarded`].
+#[derive(Clone, Debug, PartialEq)]
+pub struct GuardedAdaptation {
+    /// The weights to use from now on (new, previous, or a mix per component), with
+    /// verdict and posterior.
+    pub weights: TrustedWeights,
+    /// The candidate solve on the whole window, whatever the verdict.
+    pub candidate: Vec<[f64; 6]>,
+    pub judgement: Judgement,
+    pub timings: AdaptTimings,
+}
+
+/// Fits candidate weights on the window, judges them against `previous` (default: the
+/// uniform ensemble) on the window alone, and returns the weights to use.
+pub fn adapt_guarded(
+    model: &LeapModel,
+    window: &Window,
+    guard: &GuardConfig,
+    previous: Option<&TrustedWeights>,
+) -> Result<GuardedAdaptation, LeapError> {
+    let t0 = Instant::now();
+    let ens = model.ensemble().ok_or(LeapError::NoEnsemble)?;
+    let n = window.poses.len();
+    if n == 0 {
+        return Err(LeapError::invalid("adaptation window", "no samples"));
+    }
+    check_wrenches(window.wrenches, n, "adaptation window")?;
+    let uniform;
+    let previous = match previous {
+        Some(p) => {
+            p.weights.check_model(model)?;
+            p
+        }
+        None => {
+            uniform = TrustedWeights::uniform(model)?;
+            &uniform
+        }
+    };
+    let x = build_inputs(
+        window.poses,
+        window.extra,
+        model.extra_dim,
+        &model.input_norm,
+        "adaptation window",
+    )?;
+    let t1 = Instant::now();
+    let members = ensemble_forward(model, &x, n, &ens.centroids, ens.k);
+    let t2 = Instant::now();
+    let f = model.feature_dim();
+    let j = judge_weights(
+        &members,
+        ens.k,
+        window.wrenches,
+        &x,
+        f,
+        &previous.weights.weights,
+        previous.posterior.as_ref(),
+        guard,
+    )?;
+    let t3 = Instant::now();
+    let mut w = previous.weights.clone();
+    w.weights = j.weights;
+    Ok(GuardedAdaptation {
+        weights: TrustedWeights {
+            weights: w,
+            verdict: Some(j.judgement.verdict),
+            judgement: Some(j.judgement.clone()),
+            posterior: Some(j.posterior),
+        },
+        candidate: j.candidate,
+        judgement: j.judgement,
+        timings: AdaptTimings {
+            preprocessing_s: (t1 - t0).as_secs_f64(),
+            ensemble_forward_s: (t2 - t1).as_secs_f64(),
+            solve_s: (t3 - t2).as_secs_f64(),
+            total_s: (t3 - t0).as_secs_f64(),
+        },
+    })
+}
+
+/// Output of [`judge_weights`].
+#[derive(Clone, Debug, PartialEq)]
+pub struct JudgedWeights {
+    /// The weights to use.
+    pub weights: Vec<[f64; 6]>,
+    pub candidate: Vec<[f64; 6]>,
+    pub judgement: Judgement,
+    pub posterior: Posterior,
+}
+
+/// The judgement on member outputs (`[(i * n + s) * 6 + c]`, physical units) and
+/// standardised input features (`n x feature_dim`, row-major); public so that it can
+/// be checked on synthetic member outputs.
+#[allow(clippy::too_many_arguments)]
+pub fn judge_weights(
+    members: &[f32],
+    k: usize,
+    targets: &[Wrench],
+    features: &[f32],
+    feature_dim: usize,
+    previous: &[[f64; 6]],
+    previous_posterior: Option<&Posterior>,
+    guard: &GuardConfig,
+) -> Result<JudgedWeights, LeapError> {
+    let n = targets.len();
+    if k == 0 || members.len() != k * n * 6 {
+        return Err(LeapError::dim(
+            "member outputs (members x samples x 6)",
+            k * n * 6,
+            members.len(),
+        ));
+    }
+    if features.len() != n * feature_dim {
+        return Err(LeapError::dim(
+            "window features (samples x features)",
+            n * feature_dim,
+            features.len(),
+        ));
+    }
+    if previous.len() != k {
+        return Err(LeapError::dim(
+            "previous weights (members)",
+            k,
+            previous.len(),
+        ));
+    }
+    if n == 0 {
+        return Err(LeapError::invalid("adaptation window", "no samples"));
+    }
+    let folds = guard.folds.max(2);
+    let mut window = assess_features(features, feature_dim, n, guard);
+    let comps: Vec<ComponentFit> = (0..6)
+        .into_par_iter()
+        .map(|c| {
+            let mut y = vec![0.0f64; n * k];
+            for i in 0..k {
+                for s in 0..n {
+                    y[i * n + s] = members[(i * n + s) * 6 + c] as f64;
+                }
+            }
+            let t: Vec<f64> = targets.iter().map(|w| w[c]).collect();
+            let prev: Vec<f64> = previous.iter().map(|r| r[c]).collect();
+            let prior = if guard.shrink_to_previous {
+                prev.clone()
+            } else {
+                vec![1.0 / k as f64; k]
+            };
+            let prev_cov = previous_posterior
+                .and_then(|p| p.components.get(c))
+                .map(|p| p.covariance.clone());
+            fit_component(&y, &t, n, k, &prior, &prev, prev_cov, folds)
+        })
+        .collect();
+    for (c, cf) in comps.iter().enumerate() {
+        window.condition_number[c] = if cf.condition_number.is_finite() {
+            cf.condition_number.min(1e300)
+        } else {
+            1e300
+        };
+    }
+    let mut reasons = Vec::new();
+    let mut refusal = None;
+    if n < 2 * folds * 2 {
+        reasons.push(format!(
+            "the window holds {n} samples; the held-out check needs at least {} ({folds} blocks of 4)",
+            4 * folds
+        ));
+        refusal = Some(Verdict::InsufficientExcitation);
+    }
+    if window.effective_samples < guard.min_effective_samples {
+        reasons.push(format!(
+            "about {:.1} independent samples (n = {n}, autocorrelation time {:.0} samples) < {}",
+            window.effective_samples,
+            window.autocorrelation_time_samples,
+            guard.min_effective_samples
+        ));
+        refusal = Some(Verdict::InsufficientExcitation);
+    }
+    if window.excited_features < guard.min_excited_features {
+        reasons.push(format!(
+            "only {} of {} pose features move by at least {:.0}% of their training spread \
+             (the window holds too few kinds of motion)",
+            window.excited_features,
+            feature_dim,
+            100.0 * guard.min_feature_excitation
+        ));
+        refusal = Some(Verdict::InsufficientExcitation);
+    }
+    if refusal.is_none() && window.outside_fraction > guard.max_outside_fraction {
+        reasons.push(format!(
+            "{:.0}% of the samples lie beyond {} training standard deviations of a pose feature",
+            100.0 * window.outside_fraction,
+            guard.outside_sigma
+        ));
+        refusal = Some(Verdict::OutsideTrainingPoses);
+    }
+    let mut weights = vec![[0.0f64; 6]; k];
+    let mut candidate = vec![[0.0f64; 6]; k];
+    let mut checks = Vec::new();
+    let mut posterior = Vec::new();
+    let mut n_acc = 0;
+    for (c, cf) in comps.into_iter().enumerate() {
+        let accept = match refusal {
+            Some(_) => guard.force,
+            None => {
+                cf.heldout_mse_new.is_finite()
+                    && cf.heldout_mse_new < (1.0 - guard.accept_margin) * cf.heldout_mse_previous
+            }
+        };
+        if refusal.is_none() {
+            reasons.push(format!(
+                "{}: held-out MSE {:.3e} new vs {:.3e} in use: {}",
+                COMPONENT[c],
+                cf.heldout_mse_new,
+                cf.heldout_mse_previous,
+                if accept { "new weights" } else { "kept" }
+            ));
+        }
+        n_acc += accept as usize;
+        for i in 0..k {
+            weights[i][c] = if accept { cf.new[i] } else { previous[i][c] };
+            candidate[i][c] = cf.new[i];
+        }
+        posterior.push(if accept {
+            cf.posterior_new
+        } else {
+            cf.posterior_previous
+        });
+        checks.push(ComponentCheck {
+            component: COMPONENT[c].to_string(),
+            heldout_mse_new: cf.heldout_mse_new.is_finite().then_some(cf.heldout_mse_new),
+            heldout_mse_previous: cf.heldout_mse_previous,
+            lambda: cf.lambda,
+            accepted: accept,
+        });
+    }
+    let verdict = match refusal {
+        Some(v) => v,
+        None if n_acc == 6 => Verdict::Accepted,
+        None if n_acc == 0 => Verdict::KeptPrevious,
+        None => Verdict::PartiallyAccepted,
+    };
+    if let Some(i) = weights
+        .iter()
+        .position(|r| r.iter().any(|v| !v.is_finite()))
+    {
+        return Err(LeapError::invalid(
+            "adaptation",
+            format!("non-finite weight for member {i}: are the member outputs finite?"),
+        ));
+    }
+    Ok(JudgedWeights {
+        weights,
+        candidate,
+        judgement: Judgement {
+            verdict,
+            forced: refusal.is_some() && guard.force,
+            reasons,
+            window,
+            components: checks,
+        },
+        posterior: Posterior {
+            components: posterior,
+        },
+    })
+}
+
+/// Integrated autocorrelation time (samples) with Sokal's automatic window (`c = 5`).
+/// A constant series counts as one sample: `n`.
+pub fn integrated_autocorrelation_time(x: &[f64]) -> f64 {
+    let n = x.len();
+    if n < 2 {
+        return 1.0;
+    }
+    let m = x.iter().sum::<f64>() / n as f64;
+    let d: Vec<f64> = x.iter().map(|v| v - m).collect();
+    let var = d.iter().map(|v| v * v).sum::<f64>() / n as f64;
+    if var <= 1e-300 * (1.0 + m * m) || !var.is_finite() {
+        return n as f64;
+    }
+    let mut tau = 1.0;
+    for lag in 1..n / 2 {
+        let c: f64 = d[..n - lag]
+            .iter()
+            .zip(&d[lag..])
+            .map(|(a, b)| a * b)
+            .sum::<f64>()
+            / (n as f64 * var);
+        tau += 2.0 * c;
+        if lag as f64 >= 5.0 * tau {
+            break;
+        }
+    }
+    tau.clamp(1.0, n as f64)
+}
+
+fn assess_features(x: &[f32], f: usize, n: usize, guard: &GuardConfig) -> WindowAssessment {
+    let mut excitation = vec![0.0f64; f];
+    let mut tau_max: f64 = 1.0;
+    let mut excited = 0;
+    for j in 0..f {
+        let col: Vec<f64> = (0..n).map(|s| x[s * f + j] as f64).collect();
+        let m = col.iter().sum::<f64>() / n as f64;
+        let sd = (col.iter().map(|v| (v - m) * (v - m)).sum::<f64>() / n as f64).sqrt();
+        excitation[j] = sd;
+        if sd >= guard.min_feature_excitation {
+            excited += 1;
+            tau_max = tau_max.max(integrated_autocorrelation_time(&col));
+        }
+    }
+    if excited == 0 {
+        tau_max = n as f64;
+    }
+    let outside = (0..n)
+        .filter(|&s| {
+            x[s * f..(s + 1) * f]
+                .iter()
+                .any(|v| (*v as f64).abs() > guard.outside_sigma)
+        })
+        .count();
+    WindowAssessment {
+        samples: n,
+        feature_excitation: excitation,
+        excited_features: excited,
+        autocorrelation_time_samples: tau_max,
+        effective_samples: n as f64 / tau_max,
+        outside_fraction: outside as f64 / n as f64,
+        condition_number: [0.0; 6],
+    }
+}
+
+struct ComponentFit {
+    new: Vec<f64>,
+    lambda: f64,
+    condition_number: f64,
+    heldout_mse_new: f64,
+    heldout_mse_previous: f64,
+    posterior_new: ComponentPosterior,
+    posterior_previous: ComponentPosterior,
+}
+
+/// Gram matrix, `Y^T t` and `t^T t` of a set of rows.
+#[derive(Clone)]
+struct Stats {
+    g: DMatrix<f64>,
+    b: DVector<f64>,
+    tt: f64,
+}
+
+impl Stats {
+    fn zeros(k: usize) -> Stats {
+        Stats {
+            g: DMatrix::zeros(k, k),
+            b: DVector::zeros(k),
+            tt: 0.0,
+        }
+    }
+    fn add(&mut self, o: &Stats) {
+        self.g += &o.g;
+        self.b += &o.b;
+        self.tt += o.tt;
+    }
+    fn sub(&self, o: &Stats) -> Stats {
+        Stats {
+            g: &self.g - &o.g,
+            b: &self.b - &o.b,
+            tt: self.tt - o.tt,
+        }
+    }
+    /// `||Y a - t||^2` over these rows.
+    fn sse(&self, a: &DVector<f64>) -> f64 {
+        (self.tt - 2.0 * a.dot(&self.b) + a.dot(&(&self.g * a))).max(0.0)
+    }
+}
+
+fn block_stats(y: &[f64], t: &[f64], n: usize, k: usize, s0: usize, s1: usize) -> Stats {
+    let mut st = Stats::zeros(k);
+    for i in 0..k {
+        let ci = &y[i * n + s0..i * n + s1];
+        st.b[i] = ci.iter().zip(&t[s0..s1]).map(|(a, c)| a * c).sum();
+        for j in 0..=i {
+            let cj = &y[j * n + s0..j * n + s1];
+            let v: f64 = ci.iter().zip(cj).map(|(a, c)| a * c).sum();
+            st.g[(i, j)] = v;
+            st.g[(j, i)] = v;
+        }
+    }
+    st.tt = t[s0..s1].iter().map(|v| v * v).sum();
+    st
+}
+
+/// Ridge towards `prior` through an eigendecomposition of the Gram matrix.
+fn ridge(
+    e: &SymmetricEigen<f64, nalgebra::Dyn>,
+    st: &Stats,
+    prior: &DVector<f64>,
+    lam: f64,
+) -> DVector<f64> {
+    let lmax = e.eigenvalues.iter().cloned().fold(0.0, f64::max);
+    let c = e.eigenvectors.tr_mul(&(&st.b - &st.g * prior));
+    let mut a = prior.clone();
+    for i in 0..prior.len() {
+        let li = e.eigenvalues[i].max(0.0);
+        let d = li + lam;
+        // Plain least squares: leave directions the data does not see at the prior.
+        if d > 1e-12 * lmax && d > 0.0 {
+            a += e.eigenvectors.column(i) * (c[i] / d);
+        }
+    }
+    a
+}
+
+fn lambda_grid(lmax: f64) -> Vec<f64> {
+    let mut v = vec![0.0];
+    v.extend((0..=64).map(|s| lmax * 10f64.powf(2.0 - s as f64 / 4.0)));
+    v
+}
+
+/// The penalty with the lowest leave-one-block-out error over `blocks`.
+fn inner_cv_lambda(blocks: &[&Stats], prior: &DVector<f64>, k: usize) -> f64 {
+    let mut all = Stats::zeros(k);
+    for b in blocks {
+        all.add(b);
+    }
+    let lmax = SymmetricEigen::new(all.g.clone())
+        .eigenvalues
+        .iter()
+        .cloned()
+        .fold(0.0, f64::max);
+    if lmax <= 0.0 {
+        return 0.0;
+    }
+    let grid = lambda_grid(lmax);
+    let mut sse = vec![0.0f64; grid.len()];
+    for b in blocks {
+        let tr = all.sub(b);
+        let e = SymmetricEigen::new(tr.g.clone());
+        for (li, &lam) in grid.iter().enumerate() {
+            sse[li] += b.sse(&ridge(&e, &tr, prior, lam));
+        }
+    }
+    let best = sse
+        .iter()
+        .enumerate()
+        .min_by(|a, b| a.1.total_cmp(b.1))
+        .map(|(i, _)| i)
+        .unwrap_or(0);
+    grid[best]
+}
+
+/// Noise variance scale and spread share by Gaussian likelihood of residuals `r`
+/// against the members' variance `s2` at the same samples.
+fn fit_noise(r: &[f64], s2: &[f64]) -> (f64, f64, f64) {
+    let n = r.len().max(1) as f64;
+    let mean_s2 = s2.iter().sum::<f64>() / n;
+    let mse = r.iter().map(|v| v * v).sum::<f64>() / n;
+    if !(mean_s2.is_finite() && mean_s2 > 0.0 && mse.is_finite() && mse > 0.0) {
+        return (mse.max(0.0), 0.0, mean_s2.max(0.0));
+    }
+    let mut best = (f64::INFINITY, mse, 0.0);
+    for step in 0..=20 {
+        let rho = step as f64 / 20.0;
+        let h: Vec<f64> = s2
+            .iter()
+            .map(|s| ((1.0 - rho) + rho * s / mean_s2).max(1e-12))
+            .collect();
+        let v = r.iter().zip(&h).map(|(e, h)| e * e / h).sum::<f64>() / n;
+        if v.is_nan() || v <= 0.0 {
+            continue;
+        }
+        let nll: f64 = h.iter().map(|h| (v * h).ln()).sum::<f64>() + n;
+        if nll < best.0 {
+            best = (nll, v, rho);
+        }
+    }
+    (best.1, best.2, mean_s2)
+}
+
+#[allow(clippy::too_many_arguments)]
+fn fit_component(
+    y: &[f64],
+    t: &[f64],
+    n: usize,
+    k: usize,
+    prior: &[f64],
+    previous: &[f64],
+    previous_cov: Option<Vec<f64>>,
+    folds: usize,
+) -> ComponentFit {
+    let prior = DVector::from_column_slice(prior);
+    let prev = DVector::from_column_slice(previous);
+    let folds = folds.clamp(1, n.max(1));
+    let bounds: Vec<(usize, usize)> = (0..folds)
+        .map(|f| (f * n / folds, (f + 1) * n / folds))
+        .collect();
+    let blocks: Vec<Stats> = bounds
+        .iter()
+        .map(|&(s0, s1)| block_stats(y, t, n, k, s0, s1))
+        .collect();
+    let mut all = Stats::zeros(k);
+    for b in &blocks {
+        all.add(b);
+    }
+    let e_all = SymmetricEigen::new(all.g.clone());
+    let lmax = e_all.eigenvalues.iter().cloned().fold(0.0, f64::max);
+    let lmin = e_all
+        .eigenvalues
+        .iter()
+        .cloned()
+        .fold(f64::INFINITY, f64::min);
+    let condition_number = if lmin > 0.0 {
+        (lmax / lmin).sqrt()
+    } else {
+        f64::INFINITY
+    };
+    let refs: Vec<&Stats> = blocks.iter().collect();
+    let lambda = if folds >= 2 && lmax > 0.0 {
+        inner_cv_lambda(&refs, &prior, k)
+    } else {
+        lmax.max(0.0)
+    };
+    let new = ridge(&e_all, &all, &prior, lambda);
+    // Outer blocked check: candidate fitted without block f vs the weights in use.
+    let mut heldout_pred = vec![0.0f64; n];
+    let (mut sse_new, mut sse_prev) = (0.0, 0.0);
+    if folds >= 3 {
+        for (f, &(s0, s1)) in bounds.iter().enumerate() {
+            let others: Vec<&Stats> = (0..folds).filter(|&g| g != f).map(|g| &blocks[g]).collect();
+            let tr = all.sub(&blocks[f]);
+            let lam_f = inner_cv_lambda(&others, &prior, k);
+            let a_f = ridge(&SymmetricEigen::new(tr.g.clone()), &tr, &prior, lam_f);
+            sse_new += blocks[f].sse(&a_f);
+            sse_prev += blocks[f].sse(&prev);
+            for s in s0..s1 {
+                heldout_pred[s] = (0..k).map(|i| y[i * n + s] * a_f[i]).sum();
+            }
+        }
+    } else {
+        sse_new = f64::INFINITY;
+        sse_prev = all.sse(&prev);
+    }
+    // Residuals and the members' variance per sample.
+    let mut member_var = vec![0.0f64; n];
+    let mut res_new = vec![0.0f64; n];
+    let mut res_prev = vec![0.0f64; n];
+    for s in 0..n {
+        let (mut m1, mut m2, mut pn, mut pp) = (0.0, 0.0, 0.0, 0.0);
+        for i in 0..k {
+            let v = y[i * n + s];
+            m1 += v;
+            m2 += v * v;
+            pn += v * new[i];
+            pp += v * prev[i];
+        }
+        m1 /= k as f64;
+        member_var[s] = (m2 / k as f64 - m1 * m1).max(0.0);
+        res_new[s] = pn - t[s];
+        res_prev[s] = pp - t[s];
+    }
+    let heldout_res: Vec<f64> = if folds >= 3 {
+        heldout_pred.iter().zip(t).map(|(p, v)| p - v).collect()
+    } else {
+        res_new.clone()
+    };
+    // Posterior covariance of the new weights: tau sigma^2 (G + lambda I)^-1.
+    let tau_new = integrated_autocorrelation_time(&res_new);
+    let df: f64 = e_all
+        .eigenvalues
+        .iter()
+        .map(|&l| {
+            let l = l.max(0.0);
+            if l + lambda > 1e-12 * lmax && l + lambda > 0.0 {
+                l / (l + lambda)
+            } else {
+                0.0
+            }
+        })
+        .sum();
+    let rss: f64 = res_new.iter().map(|v| v * v).sum();
+    let sigma2 = rss / (n as f64 - df).max(1.0);
+    let mut cov = DMatrix::<f64>::zeros(k, k);
+    for i in 0..k {
+        let d = e_all.eigenvalues[i].max(0.0) + lambda;
+        if d > 1e-12 * lmax && d > 0.0 {
+            let v = e_all.eigenvectors.column(i);
+            cov += (v * v.transpose()) * (tau_new * sigma2 / d);
+        }
+    }
+    let (v_new, rho_new, ms_new) = fit_noise(&heldout_res, &member_var);
+    let (v_prev, rho_prev, ms_prev) = fit_noise(&res_prev, &member_var);
+    let row_major = |m: &DMatrix<f64>| -> Vec<f64> {
+        (0..k)
+            .flat_map(|i| (0..k).map(move |j| (i, j)))
+            .map(|(i, j)| m[(i, j)])
+            .collect()
+    };
+    ComponentFit {
+        new: new.iter().copied().collect(),
+        lambda,
+        condition_number,
+        heldout_mse_new: sse_new / n as f64,
+        heldout_mse_previous: sse_prev / n as f64,
+        posterior_new: ComponentPosterior {
+            covariance: row_major(&cov),
+            noise_var: v_new,
+            spread_share: rho_new,
+            mean_member_var: ms_new,
+            residual_autocorrelation_time: tau_new,
+        },
+        posterior_previous: ComponentPosterior {
+            covariance: previous_cov
+                .filter(|c| c.len() == k * k)
+                .unwrap_or_else(|| vec![0.0; k * k]),
+            noise_var: v_prev,
+            spread_share: rho_prev,
+            mean_member_var: ms_prev,
+            residual_autocorrelation_time: integrated_autocorrelation_time(&res_prev),
+        },
+    }
+}
+
+/// Batched prediction with a predictive standard deviation per component and sample
+/// (physical units): `(mean, std)`. Needs weights with a posterior (from
+/// [`adapt_guarded`] or `leap adapt`).
+pub fn predict_adapted_with_std(
+    model: &LeapModel,
+    w: &TrustedWeights,
+    poses: &[Pose],
+    extra: Option<&[f64]>,
+) -> Result<(Vec<Wrench>, Vec<Wrench>), LeapError> {
+    w.weights.check_model(model)?;
+    let post = w.posterior.as_ref().ok_or_else(|| {
+        LeapError::invalid(
+            "ensemble weights",
+            "no posterior stored (weights fitted by an older leap): adapt again for uncertainty",
+        )
+    })?;
+    let ens = model.ensemble().ok_or(LeapError::NoEnsemble)?;
+    let (n, k) = (poses.len(), ens.k);
+    let x = build_inputs(
+        poses,
+        extra,
+        model.extra_dim,
+        &model.input_norm,
+        "predict_adapted_with_std input",
+    )?;
+    let members = ensemble_forward(model, &x, n, &ens.centroids, k);
+    Ok(std_from_members(&members, n, k, &w.weights.weights, post))
+}
+
+/// Mean and predictive std from member outputs (`[(i * n + s) * 6 + c]`).
+pub fn std_from_members(
+    members: &[f32],
+    n: usize,
+    k: usize,
+    weights: &[[f64; 6]],
+    post: &Posterior,
+) -> (Vec<Wrench>, Vec<Wrench>) {
+    let mut mean = vec![[0.0f64; 6]; n];
+    let mut std = vec![[0.0f64; 6]; n];
+    let mut yv = vec![0.0f64; k];
+    for s in 0..n {
+        for c in 0..6 {
+            let p = &post.components[c];
+            let (mut m1, mut m2, mut mu) = (0.0, 0.0, 0.0);
+            for i in 0..k {
+                let v = members[(i * n + s) * 6 + c] as f64;
+                yv[i] = v;
+                m1 += v;
+                m2 += v * v;
+                mu += weights[i][c] * v;
+            }
+            m1 /= k as f64;
+            let s2 = (m2 / k as f64 - m1 * m1).max(0.0);
+            let h = if p.mean_member_var > 0.0 {
+                (1.0 - p.spread_share) + p.spread_share * s2 / p.mean_member_var
+            } else {
+                1.0
+            };
+            let mut quad = 0.0;
+            for i in 0..k {
+                let row = &p.covariance[i * k..(i + 1) * k];
+                quad += yv[i] * row.iter().zip(&yv).map(|(a, b)| a * b).sum::<f64>();
+            }
+            mean[s][c] = mu;
+            std[s][c] = (p.noise_var * h + quad.max(0.0)).sqrt();
+        }
+    }
+    (mean, std)
+}
+
+/// Fractions of errors inside 1 and 2 predictive standard deviations, per component.
+pub fn coverage(pred: &[Wrench], std: &[Wrench], truth: &[Wrench]) -> ([f64; 6], [f64; 6]) {
+    let (c1, c2, n) = coverage_counts(pred, std, truth);
+    let f = |c: [usize; 6]| c.map(|v| if n > 0 { v as f64 / n as f64 } else { f64::NAN });
+    (f(c1), f(c2))
+}
+
+/// Counts inside 1 and 2 standard deviations, and the number of samples.
+pub fn coverage_counts(
+    pred: &[Wrench],
+    std: &[Wrench],
+    truth: &[Wrench],
+) -> ([usize; 6], [usize; 6], usize) {
+    let mut c1 = [0usize; 6];
+    let mut c2 = [0usize; 6];
+    let n = pred.len().min(std.len()).min(truth.len());
+    for s in 0..n {
+        for c in 0..6 {
+            let e = (pred[s][c] - truth[s][c]).abs();
+            c1[c] += (e <= std[s][c]) as usize;
+            c2[c] += (e <= 2.0 * std[s][c]) as usize;
+        }
+    }
+    (c1, c2, n)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn autocorrelation_time_of_white_noise_is_one_and_of_a_smooth_series_large() {
+        use rand::{RngExt, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+        let white: Vec<f64> = (0..4000).map(|_| rng.random::<f64>() - 0.5).collect();
+        let tw = integrated_autocorrelation_time(&white);
+        assert!((0.7..1.4).contains(&tw), "white noise tau {tw}");
+        // AR(1) with phi = 0.9: tau = (1 + phi) / (1 - phi) = 19.
+        let mut v = 0.0;
+        let ar: Vec<f64> = (0..20000)
+            .map(|_| {
+                v = 0.9 * v + rng.random::<f64>() - 0.5;
+                v
+            })
+            .collect();
+        let ta = integrated_autocorrelation_time(&ar);
+        assert!((14.0..25.0).contains(&ta), "AR(1) tau {ta}");
+        assert_eq!(integrated_autocorrelation_time(&[2.0; 50]), 50.0);
+    }
+
+    #[test]
+    fn noise_fit_finds_spread_dependent_noise() {
+        use rand::SeedableRng;
+        use rand_distr::{Distribution, StandardNormal};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(2);
+        let s2: Vec<f64> = (0..5000).map(|i| 0.1 + (i % 10) as f64).collect();
+        let r: Vec<f64> = s2
+            .iter()
+            .map(|s| {
+                let z: f64 = StandardNormal.sample(&mut rng);
+                z * s.sqrt()
+            })
+            .collect();
+        let (_, rho, _) = fit_noise(&r, &s2);
+        assert!(rho > 0.9, "rho {rho}");
+        let flat: Vec<f64> = (0..5000).map(|_| StandardNormal.sample(&mut rng)).collect();
+        let (v, rho, _) = fit_noise(&flat, &s2);
+        assert!(rho < 0.15 && (v - 1.0).abs() < 0.1, "rho {rho} v {v}");
+    }
+}
