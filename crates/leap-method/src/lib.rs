@@ -18,6 +18,7 @@
 pub mod adapt;
 pub mod baselines;
 pub mod bundle;
+pub mod diagnose;
 pub mod ensemble;
 pub mod error;
 pub mod features;
@@ -38,6 +39,7 @@ pub use adapt::{
     adapt, solve_ensemble_weights, AdaptConfig, AdaptTimings, Adaptation, EnsembleWeights, Solver,
     WeightSolve, Window,
 };
+pub use diagnose::{diagnose, Candidate, DamagePrior, DiagnoseConfig, Diagnosis, Nuisance};
 pub use ensemble::{Ensemble, EnsembleConfig};
 pub use error::LeapError;
 pub use features::{pose_features, Normalisation, POSE_FEATURES, WRENCH_DIM};
