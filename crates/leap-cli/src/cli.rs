@@ -260,6 +260,15 @@ pub struct AdaptArgs {
     /// Use only the first this many seconds of the window.
     #[arg(long, default_value_t = 30.0)]
     pub seconds: f64,
+    /// The weights in use (a file written by `leap adapt`): the new weights replace them
+    /// only where they do better on held-out time of the window. Default: the uniform
+    /// ensemble (the model's prediction before any adaptation).
+    #[arg(long)]
+    pub previous: Option<PathBuf>,
+    /// Write the new weights even when the window is refused (too short, too little
+    /// motion, outside the training poses); the verdict stays in the file.
+    #[arg(long)]
+    pub force: bool,
 }
 
 #[derive(Debug, Args)]

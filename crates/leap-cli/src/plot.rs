@@ -139,13 +139,15 @@ pub fn line_panels(path: &Path, title: &str, panels: &[Panel], cols: usize) -> R
                     .copied()
                     .filter(|(x, y)| x.is_finite() && y.is_finite())
                     .collect();
-                chart
+                let drawn = chart
                     .draw_series(LineSeries::new(pts, color.stroke_width(2)))
-                    .map_err(err)?
-                    .label(s.label.as_str())
-                    .legend(move |(x, y)| {
+                    .map_err(err)?;
+                // A series without a label (the second edge of a band) stays out of the legend.
+                if !s.label.is_empty() {
+                    drawn.label(s.label.as_str()).legend(move |(x, y)| {
                         PathElement::new(vec![(x, y), (x + 18, y)], color.stroke_width(2))
                     });
+                }
             }
             chart
                 .configure_series_labels()
@@ -264,6 +266,8 @@ pub mod colors {
     pub const BEFORE: RGBColor = RGBColor(215, 48, 39);
     pub const AFTER: RGBColor = RGBColor(26, 110, 190);
     pub const REFERENCE: RGBColor = RGBColor(90, 90, 90);
+    /// Uncertainty bands (a light tint of AFTER).
+    pub const BAND: RGBColor = RGBColor(120, 200, 120);
 }
 
 #[cfg(test)]

@@ -104,7 +104,7 @@ fn record_train_adapt_predict_eval_on_recorded_files() {
     assert!(p.join("model").is_dir());
 
     // An unseen damage on another specimen: window and test recordings.
-    for (secs, seed, out) in [("5", "11", "window.csv"), ("4", "12", "test.csv")] {
+    for (secs, seed, out) in [("30", "11", "window.csv"), ("4", "12", "test.csv")] {
         ok(
             &[
                 "sim",
@@ -136,8 +136,64 @@ fn record_train_adapt_predict_eval_on_recorded_files() {
         p,
     );
     assert!(s.contains("condition number"), "{s}");
+    assert!(s.contains("verdict: "), "{s}");
     let w = json(&p.join("w.json"));
     assert_eq!(w["weights"].as_array().unwrap().len(), 30);
+    let verdict = w["verdict"].as_str().unwrap().to_string();
+    assert!(
+        ["accepted", "partially_accepted", "kept_previous"].contains(&verdict.as_str()),
+        "{verdict}"
+    );
+    assert_eq!(w["posterior"]["components"].as_array().unwrap().len(), 6);
+    assert!(
+        w["judgement"]["window"]["effective_samples"]
+            .as_f64()
+            .unwrap()
+            > 10.0
+    );
+
+    // The same window judged against these weights (--previous): a verdict again.
+    let s = ok(
+        &[
+            "adapt",
+            "--model",
+            "model",
+            "--window",
+            "window.csv",
+            "--previous",
+            "w.json",
+            "--out",
+            "w2.json",
+        ],
+        p,
+    );
+    assert!(s.contains("verdict: "), "{s}");
+    // A window of two samples (0.02 s) cannot support 180 weights: refused, nothing written.
+    let win = std::fs::read_to_string(p.join("window.csv")).unwrap();
+    let two: String = win.lines().take(3).map(|l| format!("{l}\n")).collect();
+    std::fs::write(p.join("two.csv"), two).unwrap();
+    let e = fails(
+        &[
+            "adapt", "--model", "model", "--window", "two.csv", "--out", "two.json",
+        ],
+        p,
+    );
+    assert!(
+        e.contains("insufficient_excitation") && e.contains("--force"),
+        "{e}"
+    );
+    assert!(!p.join("two.json").exists());
+    // --force writes the candidate and keeps the verdict in the file.
+    let s = ok(
+        &[
+            "adapt", "--model", "model", "--window", "two.csv", "--out", "two.json", "--force",
+        ],
+        p,
+    );
+    assert!(s.contains("forced"), "{s}");
+    let f = json(&p.join("two.json"));
+    assert_eq!(f["verdict"], "insufficient_excitation");
+    assert_eq!(f["judgement"]["forced"], true);
 
     ok(
         &[
@@ -157,6 +213,11 @@ fn record_train_adapt_predict_eval_on_recorded_files() {
     let test = std::fs::read_to_string(p.join("test.csv")).unwrap();
     assert_eq!(pred.lines().count(), test.lines().count());
     assert!(pred.starts_with("t_s,px_m"));
+    let header = pred.lines().next().unwrap();
+    assert!(
+        header.ends_with("fx_std_n,fy_std_n,fz_std_n,tx_std_nm,ty_std_nm,tz_std_nm"),
+        "{header}"
+    );
 
     let s = ok(
         &[
@@ -180,6 +241,12 @@ fn record_train_adapt_predict_eval_on_recorded_files() {
     assert_eq!(paper[0], mse[0]);
     assert!((paper[4] / mse[4] - 1e4).abs() < 1e-6);
     assert_eq!(e["samples"].as_u64(), Some(400));
+    let c1 = arr6(&e["coverage_1sigma"]);
+    let c2 = arr6(&e["coverage_2sigma"]);
+    assert!(
+        (0..6).all(|c| (0.0..=1.0).contains(&c1[c]) && c2[c] >= c1[c]),
+        "{e}"
+    );
 
     // Predicting the test file's own poses and evaluating the prediction file
     // against itself must give zero error: checks that predict writes what eval reads.
@@ -379,8 +446,32 @@ fn demo_quick_writes_the_report_and_plots_and_is_deterministic() {
         "out_of_distribution",
         "baselines",
         "adapt_compute_s",
+        "mean_mse_reduction_ci95",
+        "worst_mse_reduction",
+        "seeds_per_damage",
+        "verdicts",
+        "uncertainty",
     ] {
         assert!(sh.get(k).is_some(), "single_hsa.{k} missing");
+    }
+    let ci = sh["mean_mse_reduction_ci95"].as_array().unwrap();
+    let (lo, hi) = (ci[0].as_f64().unwrap(), ci[1].as_f64().unwrap());
+    let m = sh["mean_mse_reduction"].as_f64().unwrap();
+    assert!(lo <= m && m <= hi, "{lo} {m} {hi}");
+    assert!(sh["worst_mse_reduction"].as_f64().unwrap() <= m);
+    let n_verdicts: u64 = sh["verdicts"]
+        .as_object()
+        .unwrap()
+        .values()
+        .map(|v| v.as_u64().unwrap())
+        .sum();
+    assert_eq!(
+        n_verdicts as usize,
+        sh["per_damage"].as_array().unwrap().len()
+    );
+    for k in ["coverage_1sigma", "coverage_2sigma"] {
+        let c = arr6(&sh["uncertainty"][k]);
+        assert!(c.iter().all(|v| (0.0..=1.0).contains(v)), "{k} {c:?}");
     }
     assert!(sh["mean_mse_reduction"].as_f64().unwrap().is_finite());
     let per = sh["per_damage"].as_array().unwrap();
@@ -415,6 +506,20 @@ fn demo_quick_writes_the_report_and_plots_and_is_deterministic() {
     let med = sh["adapt_compute_s"]["median"].as_f64().unwrap();
     assert!(med > 0.0 && med <= sh["adapt_compute_s"]["max"].as_f64().unwrap());
     assert!(a["settings"].is_object() && a["units"].is_object());
+    // Damage diagnosis section: accuracies in [0, 1], one entry per coordinate evaluated.
+    let dg = &a["diagnosis"];
+    for k in [
+        "top1_accuracy",
+        "top3_accuracy",
+        "kind_accuracy",
+        "strut_accuracy",
+        "height_accuracy",
+    ] {
+        let v = dg[k].as_f64().unwrap_or(f64::NAN);
+        assert!((0.0..=1.0).contains(&v), "diagnosis.{k} = {v}");
+    }
+    assert_eq!(dg["per_coordinate"].as_array().unwrap().len(), 6);
+    assert!(p.join("a/diagnosis_likelihood_grids.png").exists());
     for plot in a["plots"].as_array().unwrap() {
         let f: PathBuf = p.join("a").join(plot.as_str().unwrap());
         let bytes = std::fs::read(&f).unwrap();

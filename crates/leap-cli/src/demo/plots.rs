@@ -12,17 +12,26 @@ use super::DemoSettings;
 use crate::plot::{self, colors, Panel, Series};
 use crate::units::COMPONENTS;
 
+/// Mean MSE reduction per coordinate (over the specimens that carry it).
 fn grid(results: &[DamageResult], kind: DamageKind) -> Vec<Vec<Option<f64>>> {
     let levels = kind.levels() as usize;
-    let mut cells = vec![vec![None; levels]; 3];
+    let mut sums = vec![vec![(0.0, 0usize); levels]; 3];
     for r in results {
         if let Ok(c) = r.damage.parse::<DamageCoordinate>() {
             if c.kind == kind {
-                cells[c.strut.index()][c.level as usize] = Some(r.mse_reduction);
+                let cell = &mut sums[c.strut.index()][c.level as usize];
+                cell.0 += r.mse_reduction;
+                cell.1 += 1;
             }
         }
     }
-    cells
+    sums.into_iter()
+        .map(|row| {
+            row.into_iter()
+                .map(|(s, n)| (n > 0).then(|| s / n as f64))
+                .collect()
+        })
+        .collect()
 }
 
 /// Writes every plot; returns the file names (relative to the report folder).
@@ -32,7 +41,7 @@ pub fn write_all(dir: &Path, o: &Outcome, _s: &DemoSettings) -> Result<Vec<Strin
         let name = "improvement_grid_vertical_cuts.png";
         plot::improvement_grid(
             &dir.join(name),
-            "Vertical cuts: MSE reduction after adaptation (strut x height)",
+            "Vertical cuts: mean MSE reduction over specimens (strut x height)",
             &["A", "B", "C"],
             &grid(&o.vertical, DamageKind::VerticalCut),
         )?;
@@ -62,6 +71,14 @@ pub fn write_all(dir: &Path, o: &Outcome, _s: &DemoSettings) -> Result<Vec<Strin
                         .map(|(&t, e)| (t, e[c]))
                         .collect()
                 };
+                let band = |sign: f64| -> Vec<(f64, f64)> {
+                    tr.t_s
+                        .iter()
+                        .zip(&tr.after_std)
+                        .step_by(stride)
+                        .map(|(&t, s)| (t, sign * 2.0 * s[c]))
+                        .collect()
+                };
                 Panel {
                     title: format!("{} error", COMPONENTS[c]),
                     x_label: "time (s)".into(),
@@ -76,6 +93,16 @@ pub fn write_all(dir: &Path, o: &Outcome, _s: &DemoSettings) -> Result<Vec<Strin
                             label: "after adaptation".into(),
                             points: pts(&tr.after),
                             color: colors::AFTER,
+                        },
+                        Series {
+                            label: "+-2 sigma (predictive, after)".into(),
+                            points: band(1.0),
+                            color: colors::BAND,
+                        },
+                        Series {
+                            label: String::new(),
+                            points: band(-1.0),
+                            color: colors::BAND,
                         },
                     ],
                 }

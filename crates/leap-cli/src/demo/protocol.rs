@@ -12,9 +12,11 @@ use anyhow::{bail, Context as _, Result};
 use leap_data::Segment;
 use leap_hsa::{CatalogueEntry, DamageKind, DamageState, Handedness, HsaSpec, Specimen};
 use leap_method::baselines::{FineTunedLastLayer, LinearPoseModel};
+use leap_method::trust::coverage_counts;
 use leap_method::{
-    adapt, component_error_reduction, mae_per_component, mse_per_component, mse_reduction,
-    paper_units, predict_adapted, AdaptConfig, Adaptation, LeapModel, Window, Wrench,
+    adapt, adapt_guarded, component_error_reduction, mae_per_component, mse_per_component,
+    mse_reduction, paper_units, predict_adapted, predict_adapted_with_std, AdaptConfig,
+    AdaptTimings, GuardConfig, GuardedAdaptation, LeapModel, TrustedWeights, Window, Wrench,
 };
 use leap_sim::RecordSpec;
 use rand::{RngExt, SeedableRng};
@@ -100,40 +102,48 @@ pub fn plan_cases(
         i
     };
     let mut cases = Vec::new();
-    let single =
-        |kind: CaseKind, c: leap_hsa::DamageCoordinate, jobs: &mut Vec<RecordSpec>, seed: u64| {
-            let name = format!(
-                "demo-{}-{}",
-                kind_slug(kind),
-                c.to_string().replace(' ', "")
-            );
-            let intact = job(
-                spec(seed, DamageState::intact(), vec![]),
-                &name,
-                s.intact_s,
-                jobs,
-            );
-            let d = DamageState::from_coordinates([c]).expect("one coordinate");
-            let window = job(spec(seed, d.clone(), vec![]), &name, s.window_s, jobs);
-            let test = job(spec(seed, d.clone(), vec![]), &name, s.test_s, jobs);
-            Case {
-                kind,
-                specimen: name,
-                intact,
-                states: vec![StatePlan {
-                    hsa: spec(seed, d, vec![]),
-                    window,
-                    test,
-                }],
-            }
-        };
-    for c in super::parse_coordinates(&s.vertical_cuts, DamageKind::VerticalCut)? {
-        let seed = fresh();
-        cases.push(single(CaseKind::VerticalCut, c, &mut jobs, seed));
+    let single = |kind: CaseKind,
+                  c: leap_hsa::DamageCoordinate,
+                  jobs: &mut Vec<RecordSpec>,
+                  seed: u64,
+                  copy: Option<usize>| {
+        let name = format!(
+            "demo-{}-{}{}",
+            kind_slug(kind),
+            c.to_string().replace(' ', ""),
+            copy.map(|j| format!("-s{}", j + 1)).unwrap_or_default()
+        );
+        let intact = job(
+            spec(seed, DamageState::intact(), vec![]),
+            &name,
+            s.intact_s,
+            jobs,
+        );
+        let d = DamageState::from_coordinates([c]).expect("one coordinate");
+        let window = job(spec(seed, d.clone(), vec![]), &name, s.window_s, jobs);
+        let test = job(spec(seed, d.clone(), vec![]), &name, s.test_s, jobs);
+        Case {
+            kind,
+            specimen: name,
+            intact,
+            states: vec![StatePlan {
+                hsa: spec(seed, d, vec![]),
+                window,
+                test,
+            }],
+        }
+    };
+    let copies = s.specimens_per_vertical_cut.max(1);
+    for j in 0..copies {
+        for c in super::parse_coordinates(&s.vertical_cuts, DamageKind::VerticalCut)? {
+            let seed = fresh();
+            let copy = (copies > 1).then_some(j);
+            cases.push(single(CaseKind::VerticalCut, c, &mut jobs, seed, copy));
+        }
     }
     for c in super::parse_coordinates(&s.horizontal_cuts, DamageKind::HorizontalCut)? {
         let seed = fresh();
-        cases.push(single(CaseKind::HorizontalCut, c, &mut jobs, seed));
+        cases.push(single(CaseKind::HorizontalCut, c, &mut jobs, seed, None));
     }
     let entry = |n: u32| -> Result<&CatalogueEntry> {
         catalogue
@@ -242,6 +252,26 @@ pub struct ErrorTrace {
     pub t_s: Vec<f64>,
     pub before: Vec<Wrench>,
     pub after: Vec<Wrench>,
+    /// Predictive standard deviation of the adapted weights.
+    pub after_std: Vec<Wrench>,
+}
+
+/// Counts of test errors inside 1 and 2 predictive standard deviations.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct CoverageCounts {
+    pub in1: [usize; 6],
+    pub in2: [usize; 6],
+    pub n: usize,
+}
+
+impl CoverageCounts {
+    fn add(&mut self, in1: [usize; 6], in2: [usize; 6], n: usize) {
+        for c in 0..6 {
+            self.in1[c] += in1[c];
+            self.in2[c] += in2[c];
+        }
+        self.n += n;
+    }
 }
 
 pub struct Outcome {
@@ -254,6 +284,9 @@ pub struct Outcome {
     pub adapt_pre_s: Vec<f64>,
     pub adapt_fwd_s: Vec<f64>,
     pub adapt_reg_s: Vec<f64>,
+    /// Calibration on the vertical cuts' test recordings and on every other group.
+    pub coverage_vertical: CoverageCounts,
+    pub coverage_ood: CoverageCounts,
 }
 
 fn window_of(seg: &Segment) -> Window<'_> {
@@ -287,32 +320,46 @@ pub fn evaluate_all(
         adapt_pre_s: Vec::new(),
         adapt_fwd_s: Vec::new(),
         adapt_reg_s: Vec::new(),
+        coverage_vertical: CoverageCounts::default(),
+        coverage_ood: CoverageCounts::default(),
     };
     let cfg = AdaptConfig::default();
-    let timed = |a: &Adaptation, out: &mut Outcome| {
-        out.adapt_total_s.push(a.timings.total_s);
-        out.adapt_pre_s.push(a.timings.preprocessing_s);
-        out.adapt_fwd_s.push(a.timings.ensemble_forward_s);
-        out.adapt_reg_s.push(a.timings.solve_s);
+    let guard = GuardConfig::default();
+    let timed = |a: &AdaptTimings, out: &mut Outcome| {
+        out.adapt_total_s.push(a.total_s);
+        out.adapt_pre_s.push(a.preprocessing_s);
+        out.adapt_fwd_s.push(a.ensemble_forward_s);
+        out.adapt_reg_s.push(a.solve_s);
     };
     let mut vc_traces = 0usize;
     progress.start_phase("adapt+eval", cases.cases.len() as u64);
     for case in &cases.cases {
         let intact_rec = &recs[case.intact];
+        // The paper's unadapted model: this specimen's intact weights, fitted as before
+        // this change (blocked-CV ridge towards the uniform ensemble) so that "before"
+        // does not move with the guard.
         let intact = adapt(ctx.model, &window_of(intact_rec), &cfg)
             .with_context(|| format!("{}: fitting the intact weights", case.specimen))?;
-        timed(&intact, &mut out);
-        let mut previous = intact.weights.clone();
+        let mut previous = TrustedWeights::plain(intact.weights.clone());
         let mut states = Vec::new();
         for (k, st) in case.states.iter().enumerate() {
             let win = &recs[st.window];
             let test = &recs[st.test];
-            let adapted = adapt(ctx.model, &window_of(win), &cfg)
-                .with_context(|| format!("{} [{}]: adapting", case.specimen, st.hsa.damage))?;
-            timed(&adapted, &mut out);
+            let guarded: GuardedAdaptation =
+                adapt_guarded(ctx.model, &window_of(win), &guard, Some(&previous))
+                    .with_context(|| format!("{} [{}]: adapting", case.specimen, st.hsa.damage))?;
+            timed(&guarded.timings, &mut out);
+            let j = &guarded.judgement;
             let extra = test.servo_rad.as_deref();
             let pred_before = predict_adapted(ctx.model, &intact.weights, &test.poses, extra)?;
-            let pred_after = predict_adapted(ctx.model, &adapted.weights, &test.poses, extra)?;
+            let (pred_after, std_after) =
+                predict_adapted_with_std(ctx.model, &guarded.weights, &test.poses, extra)?;
+            let (in1, in2, ncov) = coverage_counts(&pred_after, &std_after, &test.wrenches);
+            if case.kind == CaseKind::VerticalCut {
+                out.coverage_vertical.add(in1, in2, ncov);
+            } else {
+                out.coverage_ood.add(in1, in2, ncov);
+            }
             let z = ctx.model.encode_mean(&st.hsa.damage_vector())?;
             let pred_oracle = ctx.model.predict_at_latent(&test.poses, extra, &z)?;
             let truth = &test.wrenches;
@@ -323,12 +370,32 @@ pub fn evaluate_all(
             let mae_after = mae_per_component(&pred_after, truth);
             let sequential = matches!(case.kind, CaseKind::Sequential(_));
             let mse_prev = if sequential {
-                let p = predict_adapted(ctx.model, &previous, &test.poses, extra)?;
+                let p = predict_adapted(ctx.model, &previous.weights, &test.poses, extra)?;
                 Some(mse_per_component(&p, truth))
             } else {
                 None
             };
-            let baselines = super::protocol::baselines(ctx, win, test)?;
+            let mut baselines = super::protocol::baselines(ctx, win, test)?;
+            // Variants of the solve, for the comparison behind the default.
+            let mut cand = guarded.weights.weights.clone();
+            cand.weights = guarded.candidate.clone();
+            baselines.insert(
+                "leap_shrink_to_previous_unguarded".to_string(),
+                predict_adapted(ctx.model, &cand, &test.poses, extra)?,
+            );
+            let to_uniform = adapt_guarded(
+                ctx.model,
+                &window_of(win),
+                &GuardConfig {
+                    shrink_to_previous: false,
+                    ..guard.clone()
+                },
+                Some(&previous),
+            )?;
+            baselines.insert(
+                "leap_guarded_shrink_to_uniform".to_string(),
+                predict_adapted(ctx.model, &to_uniform.weights.weights, &test.poses, extra)?,
+            );
             let baselines_mse: BTreeMap<String, [f64; 6]> = baselines
                 .iter()
                 .map(|(n, p)| (n.clone(), mse_per_component(p, truth)))
@@ -364,11 +431,21 @@ pub fn evaluate_all(
                 mse_reduction_vs_previous_state: mse_prev.map(|p| mse_reduction(p, mse_after)),
                 baselines_mse,
                 baselines_mse_reduction: baselines_red,
-                condition_number: adapted.condition_number,
-                ridge_lambda: adapted.ridge_lambda,
-                window_samples: adapted.samples,
+                condition_number: j.window.condition_number,
+                ridge_lambda: Some(std::array::from_fn(|c| {
+                    j.components.get(c).map(|x| x.lambda).unwrap_or(f64::NAN)
+                })),
+                window_samples: j.window.samples,
                 test_samples: truth.len(),
-                adapt_notes: adapted.notes.clone(),
+                adapt_notes: j.reasons.clone(),
+                verdict: j.verdict.to_string(),
+                components_accepted: std::array::from_fn(|c| {
+                    j.components.get(c).is_some_and(|x| x.accepted)
+                }),
+                window_effective_samples: j.window.effective_samples,
+                coverage_1sigma: in1.map(|v| v as f64 / ncov.max(1) as f64),
+                coverage_2sigma: in2.map(|v| v as f64 / ncov.max(1) as f64),
+                component_mse_reduction: component_mse_reduction(mse_before, mse_after),
             };
             let want_trace = match case.kind {
                 CaseKind::VerticalCut => {
@@ -383,7 +460,7 @@ pub fn evaluate_all(
             if want_trace {
                 let before_label = if sequential && k > 0 {
                     // The appendix figure compares with the weights of the state before.
-                    let p = predict_adapted(ctx.model, &previous, &test.poses, extra)?;
+                    let p = predict_adapted(ctx.model, &previous.weights, &test.poses, extra)?;
                     diff(&p, truth)
                 } else {
                     diff(&pred_before, truth)
@@ -402,9 +479,10 @@ pub fn evaluate_all(
                     t_s: test.t_s.iter().map(|t| t - test.t_s[0]).collect(),
                     before: before_label,
                     after: diff(&pred_after, truth),
+                    after_std: std_after.clone(),
                 });
             }
-            previous = adapted.weights.clone();
+            previous = guarded.weights.clone();
             states.push(r);
         }
         match case.kind {
@@ -446,6 +524,13 @@ pub fn baselines(
         let p = m.predict_at_latent(&test.poses, extra, &[])?;
         out.insert("mlp_without_latent_intact_data".to_string(), p);
     }
+    // The default before the guard: blocked-CV ridge towards the uniform ensemble, unjudged.
+    let old = adapt(ctx.model, &w, &AdaptConfig::default())
+        .context("adapting with the unguarded ridge towards uniform")?;
+    out.insert(
+        "leap_ridge_to_uniform_unguarded".to_string(),
+        predict_adapted(ctx.model, &old.weights, &test.poses, extra)?,
+    );
     // The paper's Algorithm 1 exactly: plain least squares, no cross-validated penalty
     // (the default `adapt` adds one only where blocked cross-validation over the window asks).
     let plain = AdaptConfig {
@@ -458,6 +543,15 @@ pub fn baselines(
         predict_adapted(ctx.model, &a.weights, &test.poses, extra)?,
     );
     Ok(out)
+}
+
+/// `mean_c (1 - after_c / before_c)` over components with error before.
+pub fn component_mse_reduction(before: [f64; 6], after: [f64; 6]) -> f64 {
+    let r: Vec<f64> = (0..6)
+        .filter(|&c| before[c] > 0.0)
+        .map(|c| 1.0 - after[c] / before[c])
+        .collect();
+    r.iter().sum::<f64>() / r.len().max(1) as f64
 }
 
 fn mean_arrays(v: &[[f64; 6]]) -> [f64; 6] {
@@ -501,7 +595,44 @@ pub fn summarize(results: &[DamageResult]) -> Option<GroupSummary> {
     let mb = mean_arrays(&before);
     let ma = mean_arrays(&after);
     let mo = mean_arrays(&oracle);
+    let baselines_spread = results
+        .iter()
+        .flat_map(|r| r.baselines_mse_reduction.keys())
+        .collect::<BTreeSet<_>>()
+        .into_iter()
+        .map(|n| {
+            let v: Vec<f64> = results
+                .iter()
+                .filter_map(|r| r.baselines_mse_reduction.get(n).copied())
+                .collect();
+            (n.clone(), Spread::of(&v))
+        })
+        .collect();
+    let mut verdicts = BTreeMap::new();
+    for r in results {
+        *verdicts.entry(r.verdict.clone()).or_insert(0) += 1;
+    }
+    let samples: usize = results.iter().map(|r| r.test_samples).sum();
+    let pooled = |f: fn(&DamageResult) -> [f64; 6]| -> [f64; 6] {
+        std::array::from_fn(|c| {
+            results
+                .iter()
+                .map(|r| f(r)[c] * r.test_samples as f64)
+                .sum::<f64>()
+                / samples.max(1) as f64
+        })
+    };
     Some(GroupSummary {
+        mse_reduction: Spread::of(&results.iter().map(|r| r.mse_reduction).collect::<Vec<_>>()),
+        baselines_spread,
+        mean_component_mse_reduction: mean(results.iter().map(|r| r.component_mse_reduction)),
+        cases_worse_than_before: results.iter().filter(|r| r.mse_reduction < 0.0).count(),
+        verdicts,
+        uncertainty: Uncertainty {
+            coverage_1sigma: pooled(|r| r.coverage_1sigma),
+            coverage_2sigma: pooled(|r| r.coverage_2sigma),
+            samples,
+        },
         cases: results.len(),
         mean_mse_reduction: mean(results.iter().map(|r| r.mse_reduction)),
         median_mse_reduction: MedianMax::of(
@@ -544,6 +675,16 @@ pub fn build_report(
         mean_mse_after_paper: [f64::NAN; 6],
         mean_mse_oracle_paper: [f64::NAN; 6],
         baselines: BTreeMap::new(),
+        mse_reduction: Spread::of(&[]),
+        baselines_spread: BTreeMap::new(),
+        mean_component_mse_reduction: f64::NAN,
+        cases_worse_than_before: 0,
+        verdicts: BTreeMap::new(),
+        uncertainty: Uncertainty {
+            coverage_1sigma: [f64::NAN; 6],
+            coverage_2sigma: [f64::NAN; 6],
+            samples: 0,
+        },
     });
     let seq_states: Vec<&DamageResult> = o.sequential.iter().flat_map(|h| &h.states).collect();
     let seq = SequentialGroup {
@@ -561,6 +702,13 @@ pub fn build_report(
     Report {
         single_hsa: SingleHsa {
             mean_mse_reduction: summary.mean_mse_reduction,
+            mean_mse_reduction_ci95: summary.mse_reduction.ci95,
+            median_mse_reduction: summary.mse_reduction.median,
+            worst_mse_reduction: summary.mse_reduction.worst,
+            seeds_per_damage: s.specimens_per_vertical_cut.max(1),
+            verdicts: summary.verdicts.clone(),
+            uncertainty: summary.uncertainty.clone(),
+            mean_component_mse_reduction: summary.mean_component_mse_reduction,
             mean_component_error_reduction: summary.mean_component_error_reduction,
             pooled_mse_reduction: mse_reduction(summary.mean_mse_before, summary.mean_mse_after),
             baselines: summary.baselines.clone(),

@@ -83,6 +83,84 @@ pub struct DamageResult {
     pub window_samples: usize,
     pub test_samples: usize,
     pub adapt_notes: Vec<String>,
+    /// leap_method::trust verdict on the window (`accepted`, `kept_previous`, ...).
+    pub verdict: String,
+    /// Per component: the new weights replaced the weights in use.
+    pub components_accepted: [bool; 6],
+    /// Independent samples in the window (autocorrelation-corrected).
+    pub window_effective_samples: f64,
+    /// Fraction of test errors inside 1 and 2 predictive standard deviations.
+    pub coverage_1sigma: [f64; 6],
+    pub coverage_2sigma: [f64; 6],
+    /// `mean_c (1 - mse_after_c / mse_before_c)`: the "component error reduction" read on MSE.
+    pub component_mse_reduction: f64,
+}
+
+/// Mean with a 95% confidence interval, median and worst case of per-specimen values.
+#[derive(Clone, Debug, Serialize)]
+pub struct Spread {
+    pub n: usize,
+    pub mean: f64,
+    /// Student-t interval of the mean over specimens: `mean +- t(0.975, n - 1) s / sqrt(n)`.
+    pub ci95: [f64; 2],
+    pub median: f64,
+    pub worst: f64,
+}
+
+impl Spread {
+    pub fn of(v: &[f64]) -> Spread {
+        let n = v.len();
+        if n == 0 {
+            return Spread {
+                n,
+                mean: f64::NAN,
+                ci95: [f64::NAN; 2],
+                median: f64::NAN,
+                worst: f64::NAN,
+            };
+        }
+        let mean = v.iter().sum::<f64>() / n as f64;
+        let half = if n > 1 {
+            let var = v.iter().map(|x| (x - mean) * (x - mean)).sum::<f64>() / (n - 1) as f64;
+            t975(n - 1) * (var / n as f64).sqrt()
+        } else {
+            f64::NAN
+        };
+        Spread {
+            n,
+            mean,
+            ci95: [mean - half, mean + half],
+            median: MedianMax::of(v).median,
+            worst: v.iter().cloned().fold(f64::INFINITY, f64::min),
+        }
+    }
+}
+
+/// 0.975 quantile of Student's t with `df` degrees of freedom: exact for 1 and 2, the
+/// Cornish-Fisher expansion in 1/df beyond (error < 1e-3 from df = 3).
+pub fn t975(df: usize) -> f64 {
+    match df {
+        0 => f64::NAN,
+        1 => 12.706_204_736,
+        2 => 4.302_652_73,
+        _ => {
+            let z: f64 = 1.959_963_985;
+            let d = df as f64;
+            z + (z.powi(3) + z) / (4.0 * d)
+                + (5.0 * z.powi(5) + 16.0 * z.powi(3) + 3.0 * z) / (96.0 * d * d)
+                + (3.0 * z.powi(7) + 19.0 * z.powi(5) + 17.0 * z.powi(3) - 15.0 * z)
+                    / (384.0 * d * d * d)
+        }
+    }
+}
+
+/// Calibration of the predictive standard deviations on held-out test recordings.
+#[derive(Clone, Debug, Serialize)]
+pub struct Uncertainty {
+    /// Pooled over all test samples of the group; targets 0.683 and 0.954.
+    pub coverage_1sigma: [f64; 6],
+    pub coverage_2sigma: [f64; 6],
+    pub samples: usize,
 }
 
 /// Aggregates of a group of damage results.
@@ -106,6 +184,17 @@ pub struct GroupSummary {
     pub mean_mse_oracle_paper: [f64; 6],
     /// Mean over cases of each baseline's MSE reduction.
     pub baselines: BTreeMap<String, f64>,
+    /// Per-case MSE reduction: mean with 95% CI, median, worst.
+    pub mse_reduction: Spread,
+    /// The same for each baseline.
+    pub baselines_spread: BTreeMap<String, Spread>,
+    /// Mean over cases of `mean_c (1 - mse_after_c / mse_before_c)`.
+    pub mean_component_mse_reduction: f64,
+    /// Cases that end worse than before adaptation.
+    pub cases_worse_than_before: usize,
+    /// How many adaptations got each verdict.
+    pub verdicts: BTreeMap<String, usize>,
+    pub uncertainty: Uncertainty,
 }
 
 #[derive(Clone, Debug, Serialize)]
@@ -153,6 +242,17 @@ pub struct AdaptSteps {
 pub struct SingleHsa {
     /// Vertical cuts on fresh specimens: mean over cuts of the per-cut MSE reduction.
     pub mean_mse_reduction: f64,
+    /// 95% t-interval of that mean over the specimens.
+    pub mean_mse_reduction_ci95: [f64; 2],
+    pub median_mse_reduction: f64,
+    pub worst_mse_reduction: f64,
+    /// Fresh specimens (each with its own motion seeds) per vertical-cut coordinate.
+    pub seeds_per_damage: usize,
+    pub verdicts: BTreeMap<String, usize>,
+    pub uncertainty: Uncertainty,
+    /// The paper's "component error reduction" read on MSE (mean over components of the
+    /// per-component MSE reduction); `mean_component_error_reduction` reads it on MAE.
+    pub mean_component_mse_reduction: f64,
     pub mean_component_error_reduction: f64,
     /// The same over the pooled MSEs: mse_reduction(mean before, mean after).
     pub pooled_mse_reduction: f64,
@@ -190,5 +290,17 @@ mod tests {
         let m = MedianMax::of(&[4.0, 1.0, 2.0, 3.0]);
         assert_eq!((m.median, m.max), (2.5, 4.0));
         assert!(MedianMax::of(&[]).median.is_nan());
+    }
+
+    #[test]
+    fn t_interval_matches_tables() {
+        // Tabulated t(0.975): df 3 -> 3.182, 10 -> 2.228, 71 -> 1.994.
+        assert!((t975(3) - 3.182).abs() < 2e-3, "{}", t975(3));
+        assert!((t975(10) - 2.228).abs() < 1e-3);
+        assert!((t975(71) - 1.994).abs() < 1e-3);
+        let s = Spread::of(&[1.0, 2.0, 3.0, 4.0]);
+        assert_eq!((s.mean, s.median, s.worst), (2.5, 2.5, 1.0));
+        let half = 3.182 * (5.0f64 / 3.0 / 4.0).sqrt();
+        assert!((s.ci95[1] - 2.5 - half).abs() < 1e-2);
     }
 }

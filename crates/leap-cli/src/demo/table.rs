@@ -22,7 +22,7 @@ fn rows(title: &str, results: &[DamageResult]) {
     }
     println!("\n{title}");
     println!(
-        "  {:<18} {:>12} {:>12} {:>12} {:>9} {:>9}",
+        "  {:<18} {:>12} {:>12} {:>12} {:>9} {:>9}  verdict",
         "damage", "before", "after", "oracle", "MSE red.", "err red."
     );
     for r in results {
@@ -31,14 +31,28 @@ fn rows(title: &str, results: &[DamageResult]) {
         } else {
             format!("{} glued", r.damage)
         };
+        let kept: String = r
+            .components_accepted
+            .iter()
+            .zip(COMPONENTS)
+            .filter(|(a, _)| !**a)
+            .map(|(_, n)| n)
+            .collect::<Vec<_>>()
+            .join(",");
         println!(
-            "  {:<18} {:>12.4} {:>12.4} {:>12.4} {:>9} {:>9}",
+            "  {:<18} {:>12.4} {:>12.4} {:>12.4} {:>9} {:>9}  {}{}",
             label,
             mean6(&r.mse_before_paper),
             mean6(&r.mse_after_paper),
             mean6(&r.mse_oracle_paper),
             pct(r.mse_reduction),
-            pct(r.component_error_reduction)
+            pct(r.component_error_reduction),
+            r.verdict,
+            if r.verdict == "partially_accepted" {
+                format!(" (kept {kept})")
+            } else {
+                String::new()
+            }
         );
     }
 }
@@ -77,13 +91,43 @@ pub fn print(r: &Report, s: &DemoSettings) {
         sh.summary.cases
     );
     components(&sh.summary);
+    let g = &sh.summary;
     println!(
-        "\n  mean MSE reduction            {}   (paper: 87%)",
-        pct(sh.mean_mse_reduction)
+        "\n  mean MSE reduction            {}   95% CI [{}, {}] over {} specimens ({} per cut; t-interval)   (paper: 87%)",
+        pct(sh.mean_mse_reduction),
+        pct(sh.mean_mse_reduction_ci95[0]).trim(),
+        pct(sh.mean_mse_reduction_ci95[1]).trim(),
+        g.cases,
+        sh.seeds_per_damage
     );
     println!(
-        "  mean component error reduction {}  (paper: 85%)",
-        pct(sh.mean_component_error_reduction)
+        "  worst case                    {}   ({} of {} specimens end worse than before adaptation)",
+        pct(sh.worst_mse_reduction),
+        g.cases_worse_than_before,
+        g.cases
+    );
+    println!(
+        "  mean component error reduction {}  on MAE; {} on MSE (paper: 85%)",
+        pct(sh.mean_component_error_reduction),
+        pct(sh.mean_component_mse_reduction).trim()
+    );
+    let verdicts: Vec<String> = sh
+        .verdicts
+        .iter()
+        .map(|(k, v)| format!("{k} {v}"))
+        .collect();
+    println!("  verdicts                      {}", verdicts.join(", "));
+    let u = &sh.uncertainty;
+    let cov = |v: &[f64; 6]| {
+        v.iter()
+            .map(|x| format!("{:.0}%", 100.0 * x))
+            .collect::<Vec<_>>()
+            .join(" ")
+    };
+    println!(
+        "  errors inside 1 sigma (target 68%): {}   inside 2 sigma (target 95%): {}  [fx fy fz tx ty tz]",
+        cov(&u.coverage_1sigma),
+        cov(&u.coverage_2sigma)
     );
     println!(
         "  median MSE reduction          {}   (median over cuts)",
@@ -97,8 +141,20 @@ pub fn print(r: &Report, s: &DemoSettings) {
         "  oracle MSE reduction          {}   (true damage vector through the encoder)",
         pct(sh.summary.mean_oracle_mse_reduction)
     );
-    for (name, red) in &sh.baselines {
-        println!("  baseline {:<28} {}", name, pct(*red));
+    println!(
+        "  {:<37} {:>8} {:>19} {:>8} {:>8}",
+        "baseline (MSE reduction over specimens)", "mean", "95% CI", "median", "worst"
+    );
+    for (name, sp) in &g.baselines_spread {
+        println!(
+            "  {:<37} {:>8} {:>9}..{:<8} {:>8} {:>8}",
+            name,
+            pct(sp.mean),
+            pct(sp.ci95[0]).trim(),
+            pct(sp.ci95[1]).trim(),
+            pct(sp.median),
+            pct(sp.worst)
+        );
     }
     let st = &sh.adapt_steps_s;
     println!(
@@ -123,15 +179,17 @@ pub fn print(r: &Report, s: &DemoSettings) {
     );
     if let Some(g) = &ood.repaired.summary {
         println!(
-            "  repaired: mean MSE reduction {}",
-            pct(g.mean_mse_reduction)
+            "  repaired: mean MSE reduction {}, worst {}",
+            pct(g.mean_mse_reduction),
+            pct(g.mse_reduction.worst)
         );
     }
     rows("  Horizontal cuts:", &ood.horizontal_cut.per_damage);
     if let Some(g) = &ood.horizontal_cut.summary {
         println!(
-            "  horizontal cuts: mean MSE reduction {}",
-            pct(g.mean_mse_reduction)
+            "  horizontal cuts: mean MSE reduction {}, worst {}",
+            pct(g.mean_mse_reduction),
+            pct(g.mse_reduction.worst)
         );
     }
     for h in &ood.sequential.hsas {
