@@ -17,7 +17,9 @@
 //!   motion are nearly copies of their neighbours. The integrated autocorrelation
 //!   time `tau = 1 + 2 sum_k rho_k` (Sokal's automatic window: stop at lag `5 tau`)
 //!   of each excited pose feature counts how many samples one independent look at
-//!   the motion is worth; `n_eff = n / max tau`.
+//!   the motion is worth; `n_eff = n / median tau` over the excited features (the
+//!   largest tau belongs to the slowest drift, which would count a 30 s window of
+//!   varied hand motion as 6 samples).
 //! * **Conditioning** of each component's member matrix `Y_c`.
 //! * **A held-out check, blocked in time.** The window is cut into `folds`
 //!   contiguous blocks. For each block, the candidate solve (ridge towards the
@@ -87,7 +89,7 @@ impl Default for GuardConfig {
     fn default() -> Self {
         GuardConfig {
             folds: 5,
-            min_effective_samples: 10.0,
+            min_effective_samples: 3.0,
             min_feature_excitation: 0.1,
             min_excited_features: 6,
             outside_sigma: 4.0,
@@ -148,7 +150,7 @@ pub struct WindowAssessment {
     /// Per input feature: window standard deviation / training campaign's.
     pub feature_excitation: Vec<f64>,
     pub excited_features: usize,
-    /// Largest integrated autocorrelation time (samples) over the excited features.
+    /// Median integrated autocorrelation time (samples) over the excited features.
     pub autocorrelation_time_samples: f64,
     /// `samples / autocorrelation_time_samples`.
     pub effective_samples: f64,
@@ -582,7 +584,7 @@ pub fn integrated_autocorrelation_time(x: &[f64]) -> f64 {
 
 fn assess_features(x: &[f32], f: usize, n: usize, guard: &GuardConfig) -> WindowAssessment {
     let mut excitation = vec![0.0f64; f];
-    let mut tau_max: f64 = 1.0;
+    let mut taus = Vec::new();
     let mut excited = 0;
     for j in 0..f {
         let col: Vec<f64> = (0..n).map(|s| x[s * f + j] as f64).collect();
@@ -591,12 +593,15 @@ fn assess_features(x: &[f32], f: usize, n: usize, guard: &GuardConfig) -> Window
         excitation[j] = sd;
         if sd >= guard.min_feature_excitation {
             excited += 1;
-            tau_max = tau_max.max(integrated_autocorrelation_time(&col));
+            taus.push(integrated_autocorrelation_time(&col));
         }
     }
-    if excited == 0 {
-        tau_max = n as f64;
-    }
+    taus.sort_by(|a, b| a.total_cmp(b));
+    let tau_max = if taus.is_empty() {
+        n as f64
+    } else {
+        taus[taus.len() / 2]
+    };
     let outside = (0..n)
         .filter(|&s| {
             x[s * f..(s + 1) * f]
@@ -698,7 +703,7 @@ fn ridge(
 
 fn lambda_grid(lmax: f64) -> Vec<f64> {
     let mut v = vec![0.0];
-    v.extend((0..=64).map(|s| lmax * 10f64.powf(2.0 - s as f64 / 4.0)));
+    v.extend((0..=32).map(|s| lmax * 10f64.powf(2.0 - s as f64 / 2.0)));
     v
 }
 

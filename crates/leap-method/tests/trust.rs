@@ -220,13 +220,28 @@ fn windows_that_cannot_support_weights_are_refused_and_keep_the_previous_weights
         .collect();
     let m = toy.members(&slow, n);
     let t = targets(&m, n, &a, 0.1, 14);
-    let j = judge(&slow, &t, &m, &prev, &g);
+    let strict = GuardConfig {
+        min_effective_samples: 10.0,
+        ..g.clone()
+    };
+    let j = judge(&slow, &t, &m, &prev, &strict);
     assert!(
         j.judgement.window.autocorrelation_time_samples > 100.0,
         "{:?}",
         j.judgement.window
     );
     assert_eq!(j.judgement.verdict, Verdict::InsufficientExcitation);
+    // The same number of independent samples passes that bar.
+    let x = features(n, 17);
+    let m = toy.members(&x, n);
+    let t = targets(&m, n, &a, 0.1, 18);
+    let j = judge(&x, &t, &m, &prev, &strict);
+    assert!(j.judgement.window.effective_samples > 500.0);
+    assert!(
+        !j.judgement.verdict.is_refusal(),
+        "{:?}",
+        j.judgement.reasons
+    );
     // Far outside the training poses.
     let far: Vec<f32> = features(n, 15).iter().map(|v| v + 6.0).collect();
     check(&far, n, Verdict::OutsideTrainingPoses, "outside");

@@ -383,19 +383,6 @@ pub fn evaluate_all(
                 "leap_shrink_to_previous_unguarded".to_string(),
                 predict_adapted(ctx.model, &cand, &test.poses, extra)?,
             );
-            let to_uniform = adapt_guarded(
-                ctx.model,
-                &window_of(win),
-                &GuardConfig {
-                    shrink_to_previous: false,
-                    ..guard.clone()
-                },
-                Some(&previous),
-            )?;
-            baselines.insert(
-                "leap_guarded_shrink_to_uniform".to_string(),
-                predict_adapted(ctx.model, &to_uniform.weights.weights, &test.poses, extra)?,
-            );
             let baselines_mse: BTreeMap<String, [f64; 6]> = baselines
                 .iter()
                 .map(|(n, p)| (n.clone(), mse_per_component(p, truth)))
