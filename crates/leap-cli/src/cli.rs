@@ -27,6 +27,8 @@ pub enum Command {
     Adapt(AdaptArgs),
     /// Predict wrenches for the poses of a file with an adapted ensemble.
     Predict(PredictArgs),
+    /// Rank candidate damage states (which part of the lattice broke) from an adaptation window.
+    Diagnose(DiagnoseArgs),
     /// Mean squared error of an adapted ensemble on a recording, per wrench component.
     Eval(EvalArgs),
     /// The paper's single-HSA study on the embedded simulator: train, damage, adapt, report.
@@ -269,6 +271,49 @@ pub struct AdaptArgs {
     /// motion, outside the training poses); the verdict stays in the file.
     #[arg(long)]
     pub force: bool,
+}
+
+#[derive(Debug, Args)]
+pub struct DiagnoseArgs {
+    /// Model bundle directory written by `leap train`.
+    #[arg(long)]
+    pub model: PathBuf,
+    /// Adaptation window: poses and reference wrenches of the damaged HSA.
+    #[arg(long)]
+    pub window: PathBuf,
+    /// Use only the first this many seconds of the window.
+    #[arg(long, default_value_t = 30.0)]
+    pub seconds: f64,
+    /// Number of candidate damage states printed (and written to --json).
+    #[arg(long, default_value_t = 10)]
+    pub top: usize,
+    /// Also write the ranking as JSON here.
+    #[arg(long)]
+    pub json: Option<PathBuf>,
+    /// States of each size extended by one more damage in the beam search.
+    #[arg(long, default_value_t = 4)]
+    pub beam: usize,
+    /// Largest number of damages searched (default: the model's damage scheme's).
+    #[arg(long)]
+    pub max_damages: Option<usize>,
+    /// The window is thinned to at most this many evenly spaced samples.
+    #[arg(long, default_value_t = 600)]
+    pub max_samples: usize,
+    /// Per-component nuisance fitted before scoring: a sensor offset (default), none, or
+    /// offset and gain.
+    #[arg(long, value_enum, default_value_t = NuisanceArg::Offset)]
+    pub nuisance: NuisanceArg,
+    /// Do not score the intact state.
+    #[arg(long)]
+    pub no_intact: bool,
+}
+
+/// Nuisance of `leap diagnose` (leap_method::Nuisance).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum NuisanceArg {
+    None,
+    Offset,
+    Affine,
 }
 
 #[derive(Debug, Args)]

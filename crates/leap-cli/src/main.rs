@@ -50,6 +50,7 @@ fn run(args: cli::Cli) -> anyhow::Result<()> {
         Command::Train(a) => cmd::train::run(a),
         Command::Adapt(a) => cmd::adapt::run(a),
         Command::Predict(a) => cmd::predict::run(a),
+        Command::Diagnose(a) => cmd::diagnose::run(a),
         Command::Eval(a) => cmd::eval::run(a),
         Command::Demo(a) => demo::run(a),
         Command::Import(a) => cmd::bag::import(a),

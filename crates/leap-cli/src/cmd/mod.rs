@@ -3,6 +3,7 @@
 
 pub mod adapt;
 pub mod bag;
+pub mod diagnose;
 pub mod eval;
 pub mod predict;
 pub mod ros2;

@@ -13,6 +13,7 @@
 //! Everything is seeded, so one seed gives one set of numbers; only wall-clock
 //! fields differ between runs.
 
+mod diagnosis;
 mod plots;
 mod protocol;
 pub mod report;
@@ -238,8 +239,19 @@ pub fn run(args: DemoArgs) -> Result<()> {
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating the report folder {}", args.out.display()))?;
     let t = Instant::now();
-    let plots = plots::write_all(&args.out, &outcome, &settings)?;
+    let mut plots = plots::write_all(&args.out, &outcome, &settings)?;
     timings.insert("plots_s".into(), t.elapsed().as_secs_f64());
+    // 5. Damage diagnosis on fresh specimens, one per single coordinate.
+    let t = Instant::now();
+    let (diag, diag_plots) = diagnosis::run(
+        &model,
+        &settings,
+        &campaign_specimen_seeds,
+        &progress,
+        &args.out,
+    )?;
+    plots.extend(diag_plots);
+    timings.insert("diagnosis_s".into(), t.elapsed().as_secs_f64());
     timings.insert("total_s".into(), t_all.elapsed().as_secs_f64());
 
     let training = json!({
@@ -252,8 +264,11 @@ pub fn run(args: DemoArgs) -> Result<()> {
     });
     let report = protocol::build_report(&outcome, &settings, training, timings.clone(), plots);
     let path = args.out.join("report.json");
-    io::write_json(&path, &report)?;
+    let mut report_json = serde_json::to_value(&report).context("serialising the report")?;
+    report_json["diagnosis"] = serde_json::to_value(&diag).context("serialising the diagnosis")?;
+    io::write_json(&path, &report_json)?;
     table::print(&report, &settings);
+    diagnosis::print(&diag);
     println!("\nreport: {} (plots beside it)", path.display());
     println!(
         "wall time: {:.1} s (campaign {:.1} s, training {:.1} s, baseline training {:.1} s, protocol {:.1} s)",
