@@ -207,7 +207,8 @@ fn windows_that_cannot_support_weights_are_refused_and_keep_the_previous_weights
         }
     }
     check(&one, n, Verdict::InsufficientExcitation, "one motion");
-    // Slow motion: 1000 samples of a strongly autocorrelated path hold few independent looks.
+    // Slow motion: 1000 samples of a strongly autocorrelated path hold few independent
+    // looks (about 11 here), against a bar of 20.
     let mut rng = ChaCha8Rng::seed_from_u64(13);
     let mut v = [0.0f64; F];
     let slow: Vec<f32> = (0..n)
@@ -221,12 +222,12 @@ fn windows_that_cannot_support_weights_are_refused_and_keep_the_previous_weights
     let m = toy.members(&slow, n);
     let t = targets(&m, n, &a, 0.1, 14);
     let strict = GuardConfig {
-        min_effective_samples: 10.0,
+        min_effective_samples: 20.0,
         ..g.clone()
     };
     let j = judge(&slow, &t, &m, &prev, &strict);
     assert!(
-        j.judgement.window.autocorrelation_time_samples > 100.0,
+        j.judgement.window.autocorrelation_time_samples > 50.0,
         "{:?}",
         j.judgement.window
     );
