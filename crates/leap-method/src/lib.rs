@@ -18,6 +18,7 @@
 pub mod adapt;
 pub mod baselines;
 pub mod bundle;
+pub mod diagnose;
 pub mod ensemble;
 pub mod error;
 pub mod features;
@@ -29,6 +30,7 @@ pub mod progress;
 pub mod scheme;
 pub mod synthetic;
 pub mod train;
+pub mod trust;
 
 #[cfg(test)]
 mod gradcheck;
@@ -37,6 +39,7 @@ pub use adapt::{
     adapt, solve_ensemble_weights, AdaptConfig, AdaptTimings, Adaptation, EnsembleWeights, Solver,
     WeightSolve, Window,
 };
+pub use diagnose::{diagnose, Candidate, DamagePrior, DiagnoseConfig, Diagnosis, Nuisance};
 pub use ensemble::{Ensemble, EnsembleConfig};
 pub use error::LeapError;
 pub use features::{pose_features, Normalisation, POSE_FEATURES, WRENCH_DIM};
@@ -49,6 +52,10 @@ pub use predict::{predict_adapted, AdaptedPredictor};
 pub use progress::{NoProgress, Progress};
 pub use scheme::DamageScheme;
 pub use train::{LabelledRecording, TrainConfig, TrainingSummary};
+pub use trust::{
+    adapt_guarded, judge_weights, predict_adapted_with_std, GuardConfig, GuardedAdaptation,
+    Judgement, Posterior, TrustedWeights, Verdict,
+};
 
 /// Transform of the actuator's top in its base frame (metres, radians).
 pub type Pose = nalgebra::Isometry3<f64>;
