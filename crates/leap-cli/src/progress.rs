@@ -10,7 +10,8 @@ use std::time::Instant;
 
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 
-/// Implements `leap_method::Progress` (and is used for the CLI's own loops).
+/// Implements `leap_method::Progress` (which leap-sim re-exports), and is used
+/// for the CLI's own loops.
 pub struct CliProgress {
     state: Mutex<State>,
     interactive: bool,
@@ -119,21 +120,6 @@ impl CliProgress {
 }
 
 impl leap_method::Progress for CliProgress {
-    fn start(&self, phase: &str, total: u64) {
-        self.start_phase(phase, total)
-    }
-    fn inc(&self, n: u64) {
-        self.advance(n)
-    }
-    fn message(&self, msg: &str) {
-        self.set_message(msg)
-    }
-    fn finish(&self) {
-        self.finish_phase()
-    }
-}
-
-impl leap_sim::SimProgress for CliProgress {
     fn start(&self, phase: &str, total: u64) {
         self.start_phase(phase, total)
     }

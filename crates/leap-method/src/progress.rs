@@ -1,10 +1,16 @@
 //! Progress reporting hook, so the CLI can draw a bar (rate, ETA) over training
 //! without this crate choosing a terminal library's policy.
+//!
+//! This is the workspace's one progress trait: the simulator (leap-sim, which
+//! depends on this crate through leap-hsa anyway) re-exports it for recordings
+//! and campaigns, and the CLI implements it once.
 
 /// Fed by long operations: `start` once per phase with the number of units
-/// (training: mini-batches over all epochs), `inc` per unit, `message` per epoch
-/// with the losses, `finish` at the end (also on early stopping).
-pub trait Progress {
+/// (training: mini-batches over all epochs; simulation: output rows), `inc` per
+/// unit, `message` per epoch or item, `finish` at the end (also on early
+/// stopping). `Sync` because campaigns record specimens on several threads and
+/// report from each.
+pub trait Progress: Sync {
     fn start(&self, phase: &str, total: u64);
     fn inc(&self, n: u64);
     fn message(&self, msg: &str);

@@ -54,9 +54,9 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::SimError;
 use crate::motion::MotionConfig;
-use crate::progress::{NoProgress, SimProgress};
 use crate::record::{derive_seed, record_segment_with_progress, record_with_progress, RecordSpec};
 use crate::sensors::SensorConfig;
+use leap_method::{NoProgress, Progress};
 
 /// No HSA gets less data than this, however small the scale.
 pub const MIN_SECONDS_PER_HSA: f64 = 5.0;
@@ -588,7 +588,7 @@ pub fn run_campaign(
     plan: &CampaignPlan,
     out_dir: &Path,
     format: Format,
-    progress: &dyn SimProgress,
+    progress: &dyn Progress,
 ) -> Result<CampaignManifest, SimError> {
     plan.validate()?;
     for d in [TRAIN_DIR, HELD_OUT_DIR] {
@@ -689,7 +689,7 @@ pub fn campaign_segments(plan: &CampaignPlan) -> Result<Vec<(CampaignItem, Segme
 /// As [`campaign_segments`], reporting rows to `progress`.
 pub fn campaign_segments_with_progress(
     plan: &CampaignPlan,
-    progress: &dyn SimProgress,
+    progress: &dyn Progress,
 ) -> Result<Vec<(CampaignItem, Segment)>, SimError> {
     plan.validate()?;
     progress.start("campaign", plan.total_rows());

@@ -15,7 +15,6 @@
 pub mod campaign;
 pub mod error;
 pub mod motion;
-pub mod progress;
 pub mod record;
 pub mod resample;
 pub mod sensors;
@@ -25,8 +24,10 @@ pub use campaign::{
     CampaignManifest, CampaignPlan, Condition, ManifestItem, Role,
 };
 pub use error::SimError;
+/// Long simulations report through the method's progress hook, so one adaptor
+/// (the CLI's bar) serves recordings, campaigns and training alike.
+pub use leap_method::{NoProgress, Progress};
 pub use motion::{Behaviour, HandCoords, HandTrajectory, MotionConfig, MotionWeights};
-pub use progress::{BarProgress, NoProgress, SimProgress};
 pub use record::{
     evaluate_wrenches, record, record_on_model, record_segment, record_segment_with_progress,
     record_with_progress, RecordSpec, RecordStats,

@@ -17,9 +17,9 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::SimError;
 use crate::motion::{physics_servo, HandCoords, HandTrajectory, MotionConfig};
-use crate::progress::{NoProgress, SimProgress};
 use crate::resample::Resampler;
 use crate::sensors::{SensorConfig, SensorState};
+use leap_method::{NoProgress, Progress};
 
 /// The paper's motion-capture and F/T rate.
 pub const PAPER_SAMPLE_HZ: f64 = 360.0;
@@ -225,7 +225,7 @@ pub fn record(spec: &RecordSpec, sink: &mut dyn RowSink) -> Result<RecordStats, 
 pub fn record_with_progress(
     spec: &RecordSpec,
     sink: &mut dyn RowSink,
-    progress: &dyn SimProgress,
+    progress: &dyn Progress,
 ) -> Result<RecordStats, SimError> {
     spec.validate()?;
     let model = HsaModel::build(&spec.hsa).map_err(|source| SimError::Model {
@@ -241,7 +241,7 @@ pub fn record_on_model(
     spec: &RecordSpec,
     model: &HsaModel,
     sink: &mut dyn RowSink,
-    progress: &dyn SimProgress,
+    progress: &dyn Progress,
 ) -> Result<RecordStats, SimError> {
     spec.validate()?;
     let n_out = spec.output_rows();
@@ -369,7 +369,7 @@ pub fn record_segment(spec: &RecordSpec) -> Result<Segment, SimError> {
 /// As [`record_segment`], reporting output rows to `progress`.
 pub fn record_segment_with_progress(
     spec: &RecordSpec,
-    progress: &dyn SimProgress,
+    progress: &dyn Progress,
 ) -> Result<Segment, SimError> {
     spec.validate()?;
     let mut sink = SegmentSink {
