@@ -14,7 +14,10 @@
 //! `damage` (the paper's notation, e.g. `VC A1, HC B3`; empty for intact).
 //!
 //! Consecutive rows with the same specimen, damage and servo presence form one
-//! [`Segment`]; time must strictly increase within a segment.
+//! [`Segment`]; time must strictly increase within a segment. A time step more
+//! than [`TIME_GAP_FACTOR`] (5) times the segment's median sample period splits
+//! it into separate segments on read ([`split_at_time_gaps`]), because the
+//! method assumes even sampling within a segment.
 //!
 //! # Validation (on read and on write, identically)
 //! Non-finite numbers, unparseable numbers and quaternions whose norm is off by
@@ -44,8 +47,8 @@ use std::path::{Path, PathBuf};
 pub use atomic::write_atomic;
 pub use error::{DataError, Location};
 pub use row::{
-    segments_from_rows, Row, Segment, DAMAGE_COLUMN, NUMERIC_COLUMNS, QUATERNION_NORM_TOLERANCE,
-    SERVO_COLUMN, SPECIMEN_COLUMN,
+    checked_pose, segments_from_rows, split_at_time_gaps, Row, Segment, DAMAGE_COLUMN,
+    NUMERIC_COLUMNS, QUATERNION_NORM_TOLERANCE, SERVO_COLUMN, SPECIMEN_COLUMN, TIME_GAP_FACTOR,
 };
 pub use sink::{create_writer, write_segments, Format, MemorySink, RowSink};
 

@@ -63,6 +63,14 @@ impl Row {
     }
 }
 
+/// The pose of position `p_m` and quaternion `q_wxyz` under the schema's rule:
+/// within [`QUATERNION_NORM_TOLERANCE`] of unit it is renormalised (bit-exact
+/// when already unit), so arrays from other tools (numpy, ROS messages) map to
+/// the same isometry as the same numbers read from a file. `Err(norm)` otherwise.
+pub fn checked_pose(p_m: [f64; 3], q_wxyz: [f64; 4]) -> Result<Isometry3<f64>, f64> {
+    checked_unit_quaternion(q_wxyz).map(|q| pose_from(p_m, q))
+}
+
 pub(crate) fn pose_from(p: [f64; 3], q: [f64; 4]) -> Isometry3<f64> {
     Isometry3::from_parts(
         Translation3::new(p[0], p[1], p[2]),
@@ -169,7 +177,7 @@ impl Segment {
 }
 
 /// Validate rows and group consecutive ones into segments, as a reader of a file
-/// holding these rows would.
+/// holding these rows would (split at time gaps included).
 pub fn segments_from_rows<'a, I>(rows: I) -> Result<Vec<Segment>, DataError>
 where
     I: IntoIterator<Item = &'a Row>,
@@ -298,9 +306,56 @@ impl<'p> Assembler<'p> {
         &mut self.segments
     }
 
+    /// The segments, each split at its time gaps (see [`split_at_time_gaps`]).
     pub(crate) fn finish(self) -> Vec<Segment> {
         self.segments
+            .into_iter()
+            .flat_map(split_at_time_gaps)
+            .collect()
     }
+}
+
+/// A step in time longer than this many median sample periods of its segment
+/// splits the segment: training batches and the adaptation window treat the
+/// rows of a segment as evenly sampled, and a dropout (a paused recording, a
+/// corrupt stretch of a bag skipped on import) would otherwise join two motions
+/// that never met.
+pub const TIME_GAP_FACTOR: f64 = 5.0;
+
+/// `seg` split wherever consecutive samples are more than [`TIME_GAP_FACTOR`]
+/// times its median sample period apart (the lower median of its steps, so a
+/// single gap cannot raise the reference). Segments of fewer than three samples
+/// have no reliable period and stay whole; the pieces keep specimen, damage and
+/// servo presence.
+pub fn split_at_time_gaps(seg: Segment) -> Vec<Segment> {
+    let n = seg.len();
+    if n < 3 {
+        return vec![seg];
+    }
+    let mut steps: Vec<f64> = seg.t_s.windows(2).map(|w| w[1] - w[0]).collect();
+    steps.sort_by(f64::total_cmp);
+    let limit = TIME_GAP_FACTOR * steps[(steps.len() - 1) / 2];
+    let cuts: Vec<usize> = (1..n)
+        .filter(|&i| seg.t_s[i] - seg.t_s[i - 1] > limit)
+        .collect();
+    if cuts.is_empty() {
+        return vec![seg];
+    }
+    let mut out = Vec::with_capacity(cuts.len() + 1);
+    let bounds = std::iter::once(0).chain(cuts).chain(std::iter::once(n));
+    let bounds: Vec<usize> = bounds.collect();
+    for w in bounds.windows(2) {
+        let (a, b) = (w[0], w[1]);
+        out.push(Segment {
+            specimen: seg.specimen.clone(),
+            damage: seg.damage.clone(),
+            t_s: seg.t_s[a..b].to_vec(),
+            poses: seg.poses[a..b].to_vec(),
+            wrenches: seg.wrenches[a..b].to_vec(),
+            servo_rad: seg.servo_rad.as_ref().map(|s| s[a..b].to_vec()),
+        });
+    }
+    out
 }
 
 /// Append one sample to `seg`, requiring time to increase.

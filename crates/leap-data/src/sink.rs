@@ -113,15 +113,19 @@ impl MemorySink {
         MemorySink::default()
     }
 
-    /// The segments so far.
+    /// The segments so far, as assembled (not yet split at time gaps).
     pub fn segments(&self) -> &[Segment] {
         self.asm.segments()
     }
 
-    /// Take the segments out, leaving the sink empty.
+    /// Take the segments out, leaving the sink empty; split at time gaps as a
+    /// reader of the same rows from a file would ([`crate::split_at_time_gaps`]).
     pub fn take_segments(&mut self) -> Vec<Segment> {
         self.rows = 0;
         std::mem::take(self.asm.segments_mut())
+            .into_iter()
+            .flat_map(crate::split_at_time_gaps)
+            .collect()
     }
 }
 

@@ -448,3 +448,51 @@ fn writers_store_the_normalised_quaternion() {
     let q = out[0][0].poses[0].rotation.quaternion();
     assert!((q.norm() - 1.0).abs() < 1e-15 && q.i > 0.8);
 }
+
+#[test]
+fn a_time_gap_splits_a_segment_in_both_formats() {
+    // 100 Hz with one 0.2 s dropout (20 periods, above the 5-period rule) and
+    // one 0.04 s hiccup (4 periods, below it), then a second damage state.
+    let mut rows = Vec::new();
+    let mut t = 0.0;
+    for i in 0..30 {
+        rows.push(row(t, "hsa-1", "VC A1", None));
+        t += match i {
+            9 => 0.2,
+            19 => 0.04,
+            _ => 0.01,
+        };
+    }
+    for i in 0..4 {
+        rows.push(row(5.0 + 0.01 * i as f64, "hsa-1", "", None));
+    }
+    let dir = tempfile::tempdir().unwrap();
+    for (name, format) in [("g.csv", Format::Csv), ("g.leapbin", Format::Binary)] {
+        let p = dir.path().join(name);
+        write_rows(&p, format, &rows);
+        let segs = read_dataset(&p).unwrap();
+        let lens: Vec<usize> = segs.iter().map(Segment::len).collect();
+        assert_eq!(lens, vec![10, 20, 4], "{name}");
+        assert_eq!(segs[1].damage, "VC A1");
+        assert!((segs[1].t_s[0] - 0.29).abs() < 1e-9, "{}", segs[1].t_s[0]);
+        assert_rows_bit_identical(&all_rows(&segs), &rows);
+    }
+    assert_eq!(segments_from_rows(&rows).unwrap().len(), 3);
+}
+
+#[test]
+fn gap_rule_needs_three_samples_and_keeps_labels() {
+    let mut seg = Segment::new("s", "B C0", true);
+    for (k, t) in [0.0, 1.0].into_iter().enumerate() {
+        seg.push_unchecked(&row(t, "s", "B C0", Some(k as f64)));
+    }
+    assert_eq!(split_at_time_gaps(seg.clone()).len(), 1);
+    seg.push_unchecked(&row(1.01, "s", "B C0", Some(2.0)));
+    // Steps 1.0 and 0.01: the lower median is 0.01, so the 1 s step is a gap.
+    let parts = split_at_time_gaps(seg);
+    assert_eq!(parts.len(), 2);
+    assert_eq!(parts[1].servo_rad.as_deref(), Some(&[1.0, 2.0][..]));
+    assert!(parts
+        .iter()
+        .all(|p| p.specimen == "s" && p.damage == "B C0"));
+}
