@@ -139,14 +139,26 @@ impl fmt::Display for ImportReport {
                 "  read: complete, {} messages, {} bytes",
                 r.messages, r.file_bytes
             )?;
-        } else {
+        } else if let Some(why) = &r.stopped_by {
             writeln!(
                 f,
                 "  read: INCOMPLETE, recovered {} messages from the first {} of {} bytes; stopped: {}",
+                r.messages, r.bytes_read, r.file_bytes, why
+            )?;
+        } else {
+            writeln!(
+                f,
+                "  read: DAMAGED, recovered {} messages of {} bytes, {} bytes skipped",
                 r.messages,
-                r.bytes_read,
                 r.file_bytes,
-                r.stopped_by.as_deref().unwrap_or("?")
+                r.skipped_bytes()
+            )?;
+        }
+        for s in &r.skipped {
+            writeln!(
+                f,
+                "  skipped {} bytes at byte {}: {}",
+                s.bytes, s.offset, s.reason
             )?;
         }
         if r.messages_on_unknown_channels > 0 {
@@ -618,14 +630,18 @@ pub fn import_to_sink(
         wrench_frame_note: cfg.wrench.frame.clone(),
         ..Default::default()
     };
-    if !read.complete {
+    for k in &read.skipped {
         report.warnings.push(format!(
-            "bag is damaged or truncated: {}; {} messages recovered from the first {} of {} bytes, \
-             the rest is skipped",
-            read.stopped_by.as_deref().unwrap_or("?"),
-            read.messages,
-            read.bytes_read,
-            read.file_bytes
+            "bag is damaged: {} bytes at byte {} skipped ({}); reading resumed after them, and \
+             rows on either side are separate runs",
+            k.bytes, k.offset, k.reason
+        ));
+    }
+    if let Some(why) = &read.stopped_by {
+        report.warnings.push(format!(
+            "bag is damaged or truncated: {why}; {} messages recovered from the first {} of {} \
+             bytes, the rest is skipped",
+            read.messages, read.bytes_read, read.file_bytes
         ));
     }
     let present = || {
@@ -778,8 +794,8 @@ pub fn import_to_sink(
     }
     if report.runs.len() > 1 {
         report.warnings.push(format!(
-            "output has {} runs separated by gaps; rows of one specimen and damage stay in one \
-             dataset segment, with t_s jumping across each gap",
+            "output has {} runs separated by gaps; t_s jumps across each gap, and dataset \
+             readers split a segment at a jump over 5 median sample periods (leap-data)",
             report.runs.len()
         ));
     }

@@ -1,21 +1,39 @@
-//! Streaming, recovering read of an MCAP file: every message up to the first damaged record.
+//! Streaming, recovering read of an MCAP file: every message of every intact record, resuming
+//! after damage at the next readable chunk.
 //!
 //! Why a linear (not indexed) read: the indexed reader needs the summary section at the end of
 //! the file, which is exactly what a bag cut short by a crash or a full disk lacks. The linear
-//! reader walks records from the start, so everything before the damage is recovered, and
-//! memory stays bounded by one chunk. Chunk CRCs are checked before any message of a chunk is
-//! used, so a corrupted chunk is rejected whole instead of feeding garbage to the decoder.
+//! walk goes from the start, one top-level record at a time, so memory stays bounded by one
+//! chunk. Chunk CRCs are checked (by mcap's own linear reader, fed one chunk) before any message
+//! of a chunk is used, so a corrupted chunk is rejected whole instead of feeding garbage to the
+//! decoder.
+//!
+//! Why resume: a flipped block in the middle of a long recording (a bad sector, a torn copy)
+//! should cost the minutes it hit, not the hours after it. A damaged record whose length field
+//! is intact is stepped over; one whose header is garbage makes the reader scan forward for the
+//! next chunk that parses and passes its CRC (a nonzero CRC is required there, so stray bytes
+//! cannot pass as a chunk). Each skipped byte range is reported with the reason, and the rows on
+//! both sides of it become separate runs downstream (the time gap splits them).
 
 use std::collections::{BTreeMap, HashMap};
-use std::io::Read;
+use std::io::{Read, Seek, SeekFrom};
 use std::path::Path;
 
-use mcap::records::Record;
+use mcap::records::{op, Record};
 use mcap::sans_io::linear_reader::{LinearReadEvent, LinearReader};
 use mcap::sans_io::LinearReaderOptions;
 use serde::{Deserialize, Serialize};
 
 use crate::error::BagError;
+
+const MAGIC: &[u8; 8] = b"\x89MCAP0\r\n";
+/// Opcode (1 byte) and record length (u64).
+const RECORD_HEADER: u64 = 9;
+/// A corrupt length field must not make the reader allocate the whole address space.
+const RECORD_LENGTH_LIMIT: u64 = 1 << 30;
+/// The fixed part of a chunk body before its compression string: start and end time, uncompressed
+/// size, uncompressed CRC.
+const CHUNK_FIXED: usize = 8 + 8 + 8 + 4;
 
 /// A channel as the importer needs it.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -27,21 +45,155 @@ pub struct ChannelInfo {
     pub schema_encoding: String,
 }
 
+/// A byte range of the file that was not used, and why.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct SkippedRange {
+    /// File offset of the first byte skipped.
+    pub offset: u64,
+    pub bytes: u64,
+    pub reason: String,
+}
+
 /// How far the read got.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct ReadSummary {
     /// The file ended with a footer and the closing magic, and every record was intact.
     pub complete: bool,
     pub file_bytes: u64,
-    /// Bytes handed to the reader before it stopped (all of them for a complete file).
+    /// Bytes examined before the reader stopped (all of them for a complete or resumed file).
     pub bytes_read: u64,
     pub messages: u64,
-    /// Why reading stopped early, when it did: messages after this point are lost.
+    /// Why reading stopped before the end of the data, when it did: messages after this point are
+    /// lost (a file cut short).
     pub stopped_by: Option<String>,
+    /// Damaged stretches stepped over; reading resumed after each.
+    #[serde(default)]
+    pub skipped: Vec<SkippedRange>,
     /// Messages on channels never declared (a damaged file can lose channel records).
     pub messages_on_unknown_channels: u64,
     /// MCAP metadata records (name -> key/value), e.g. rosbag2's `serialized_metadata`.
     pub metadata: BTreeMap<String, BTreeMap<String, String>>,
+}
+
+impl ReadSummary {
+    /// Bytes in skipped ranges.
+    pub fn skipped_bytes(&self) -> u64 {
+        self.skipped.iter().map(|s| s.bytes).sum()
+    }
+}
+
+/// Random access to the file with the I/O error already naming it.
+struct File<'p> {
+    path: &'p Path,
+    f: std::fs::File,
+    len: u64,
+}
+
+impl File<'_> {
+    fn io(&self, e: std::io::Error) -> BagError {
+        BagError::Io {
+            path: self.path.to_path_buf(),
+            source: e,
+        }
+    }
+
+    /// Up to `n` bytes at `offset` (fewer at the end of the file).
+    fn read_at(&mut self, offset: u64, n: u64) -> Result<Vec<u8>, BagError> {
+        let n = n.min(self.len.saturating_sub(offset));
+        let mut buf = vec![0u8; n as usize];
+        self.f
+            .seek(SeekFrom::Start(offset))
+            .map_err(|e| BagError::Io {
+                path: self.path.to_path_buf(),
+                source: e,
+            })?;
+        self.f.read_exact(&mut buf).map_err(|e| self.io(e))?;
+        Ok(buf)
+    }
+}
+
+/// The records inside one chunk record (`opcode`, body), all or nothing: mcap's linear reader
+/// checks the CRC before decompressing and parsing.
+fn chunk_records(record: &[u8]) -> Result<Vec<(u8, Vec<u8>)>, String> {
+    let mut reader = LinearReader::new_with_options(
+        LinearReaderOptions::default()
+            .with_skip_start_magic(true)
+            .with_skip_end_magic(true)
+            .with_prevalidate_chunk_crcs(true)
+            .with_record_length_limit(RECORD_LENGTH_LIMIT as usize),
+    );
+    let mut fed = false;
+    let mut out = Vec::new();
+    while let Some(event) = reader.next_event() {
+        match event.map_err(|e| e.to_string())? {
+            LinearReadEvent::ReadRequest(n) => {
+                if fed {
+                    let _ = reader.insert(n);
+                    reader.notify_read(0);
+                } else {
+                    reader.insert(record.len()).copy_from_slice(record);
+                    reader.notify_read(record.len());
+                    fed = true;
+                }
+            }
+            LinearReadEvent::Record { opcode, data } => out.push((opcode, data.to_vec())),
+        }
+    }
+    Ok(out)
+}
+
+/// Whether `body` starts like a chunk's body of `len` bytes: a known compression and a records
+/// length that adds up; `require_crc` refuses chunks without a CRC (used when resynchronising).
+fn plausible_chunk(body_head: &[u8], len: u64, require_crc: bool) -> bool {
+    if body_head.len() < CHUNK_FIXED + 4 {
+        return false;
+    }
+    let crc = u32::from_le_bytes(body_head[24..28].try_into().expect("4 bytes"));
+    if require_crc && crc == 0 {
+        return false;
+    }
+    let clen = u32::from_le_bytes(body_head[28..32].try_into().expect("4 bytes")) as usize;
+    if clen > 16 || body_head.len() < CHUNK_FIXED + 4 + clen + 8 {
+        return false;
+    }
+    let comp = &body_head[32..32 + clen];
+    if !matches!(comp, b"" | b"zstd" | b"lz4") {
+        return false;
+    }
+    let rl = u64::from_le_bytes(body_head[32 + clen..40 + clen].try_into().expect("8 bytes"));
+    rl.checked_add((CHUNK_FIXED + 4 + clen + 8) as u64) == Some(len)
+}
+
+/// Offset of the next chunk at or after `from` that parses and passes its (nonzero) CRC.
+fn resync(file: &mut File<'_>, from: u64) -> Result<Option<u64>, BagError> {
+    const BLOCK: u64 = 1 << 20;
+    let mut base = from;
+    while base + RECORD_HEADER < file.len {
+        let block = file.read_at(base, BLOCK)?;
+        for (i, &b) in block.iter().enumerate() {
+            if b != op::CHUNK {
+                continue;
+            }
+            let at = base + i as u64;
+            let head = file.read_at(at, RECORD_HEADER + 64)?;
+            if head.len() < RECORD_HEADER as usize {
+                continue;
+            }
+            let len = u64::from_le_bytes(head[1..9].try_into().expect("8 bytes"));
+            if len > RECORD_LENGTH_LIMIT || at + RECORD_HEADER + len > file.len {
+                continue;
+            }
+            if !plausible_chunk(&head[RECORD_HEADER as usize..], len, true) {
+                continue;
+            }
+            let record = file.read_at(at, RECORD_HEADER + len)?;
+            if chunk_records(&record).is_ok() {
+                return Ok(Some(at));
+            }
+        }
+        base += BLOCK;
+    }
+    Ok(None)
 }
 
 /// Reads every recoverable message in file order and hands it to `on_message` with its channel,
@@ -54,93 +206,196 @@ pub fn read_messages(
         path: path.to_path_buf(),
         source: e,
     };
-    let mut file = std::fs::File::open(path).map_err(io_err)?;
-    let file_bytes = file.metadata().map_err(io_err)?.len();
-    let mut magic = [0u8; 8];
-    let got = file.read(&mut magic).map_err(io_err)?;
-    if got < 8 || &magic[..] != b"\x89MCAP0\r\n" {
+    let f = std::fs::File::open(path).map_err(io_err)?;
+    let file_bytes = f.metadata().map_err(io_err)?.len();
+    let mut file = File {
+        path,
+        f,
+        len: file_bytes,
+    };
+    let magic = file.read_at(0, 8)?;
+    if magic.as_slice() != MAGIC {
         return Err(BagError::NotMcap {
             path: path.to_path_buf(),
             message: format!(
-                "the first {got} bytes are not the MCAP magic (89 4D 43 41 50 30 0D 0A)"
+                "the first {} bytes are not the MCAP magic (89 4D 43 41 50 30 0D 0A)",
+                magic.len()
             ),
         });
     }
-    let mut reader = LinearReader::new_with_options(
-        LinearReaderOptions::default()
-            .with_skip_start_magic(true)
-            .with_prevalidate_chunk_crcs(true)
-            // A corrupt length field must not make the reader allocate the whole address space.
-            .with_record_length_limit(1 << 30),
-    );
     let mut summary = ReadSummary {
         file_bytes,
         bytes_read: 8,
         ..Default::default()
     };
-    let mut schemas: HashMap<u16, (String, String)> = HashMap::new();
-    let mut channels: HashMap<u16, ChannelInfo> = HashMap::new();
+    let mut state = Channels::default();
     let mut saw_footer = false;
-    while let Some(event) = reader.next_event() {
-        let event = match event {
-            Ok(e) => e,
-            Err(e) => {
-                summary.stopped_by = Some(e.to_string());
-                break;
+    let mut at = 8u64;
+    while at < file_bytes {
+        // One top-level record: a chunk's inner records, or the record itself.
+        let head = file.read_at(at, RECORD_HEADER + 64)?;
+        let damage = if head.len() < RECORD_HEADER as usize {
+            Err(Damage::Truncated(format!(
+                "file ends inside a record header at byte {at}"
+            )))
+        } else {
+            let top = head[0];
+            let len = u64::from_le_bytes(head[1..9].try_into().expect("8 bytes"));
+            let end = at.saturating_add(RECORD_HEADER).saturating_add(len);
+            if !(op::HEADER..=op::DATA_END).contains(&top) {
+                Err(Damage::Garbage(format!(
+                    "unknown record opcode {top:#04x} at byte {at}"
+                )))
+            } else if len > RECORD_LENGTH_LIMIT {
+                Err(Damage::Garbage(format!(
+                    "record at byte {at} claims {len} bytes"
+                )))
+            } else if end > file_bytes {
+                Err(Damage::Truncated(format!(
+                    "file ends inside a record (opcode {top:#04x}, {len} bytes) at byte {at}"
+                )))
+            } else {
+                let record = file.read_at(at, RECORD_HEADER + len)?;
+                let parsed = if top == op::CHUNK {
+                    chunk_records(&record).map_err(|e| format!("chunk at byte {at}: {e}"))
+                } else {
+                    Ok(vec![(top, record[RECORD_HEADER as usize..].to_vec())])
+                };
+                match parsed {
+                    Ok(records) => {
+                        for (opcode, body) in &records {
+                            match state.handle(*opcode, body, &mut summary, &mut on_message)? {
+                                Handled::Footer => saw_footer = true,
+                                Handled::Ok => {}
+                                Handled::Unparseable(e) => {
+                                    // A chunk's other records are still good (its CRC held), so
+                                    // only a record outside chunks counts its bytes as skipped.
+                                    summary.skipped.push(SkippedRange {
+                                        offset: at,
+                                        bytes: if top == op::CHUNK { 0 } else { end - at },
+                                        reason: format!(
+                                            "unparseable record (opcode {opcode:#04x}) in the record at byte {at}: {e}"
+                                        ),
+                                    });
+                                }
+                            }
+                        }
+                        Ok(end)
+                    }
+                    Err(e) => Err(Damage::Bad { end, why: e }),
+                }
             }
         };
-        match event {
-            LinearReadEvent::ReadRequest(n) => {
-                let buf = reader.insert(n);
-                let read = file.read(buf).map_err(io_err)?;
-                reader.notify_read(read);
-                summary.bytes_read += read as u64;
+        match damage {
+            Ok(end) => {
+                at = end;
+                summary.bytes_read = at;
+                if saw_footer {
+                    break;
+                }
             }
-            LinearReadEvent::Record { opcode, data } => {
-                let record = match mcap::parse_record(opcode, data) {
-                    Ok(r) => r,
-                    Err(e) => {
-                        summary.stopped_by =
-                            Some(format!("unparseable record (opcode {opcode:#04x}): {e}"));
+            Err(Damage::Bad { end, why }) => {
+                // The length field held: step over the record.
+                summary.skipped.push(SkippedRange {
+                    offset: at,
+                    bytes: end - at,
+                    reason: why,
+                });
+                at = end;
+                summary.bytes_read = at;
+            }
+            Err(Damage::Garbage(why)) | Err(Damage::Truncated(why)) => {
+                match resync(&mut file, at + 1)? {
+                    Some(next) => {
+                        summary.skipped.push(SkippedRange {
+                            offset: at,
+                            bytes: next - at,
+                            reason: format!("{why}; resumed at the chunk at byte {next}"),
+                        });
+                        at = next;
+                        summary.bytes_read = at;
+                    }
+                    None => {
+                        summary.bytes_read = file_bytes;
+                        summary.stopped_by = Some(why);
                         break;
                     }
-                };
-                match record {
-                    Record::Schema { header, .. } => {
-                        schemas.insert(header.id, (header.name, header.encoding));
-                    }
-                    Record::Channel(c) => {
-                        let (schema_name, schema_encoding) =
-                            schemas.get(&c.schema_id).cloned().unwrap_or_default();
-                        channels.insert(
-                            c.id,
-                            ChannelInfo {
-                                topic: c.topic,
-                                message_encoding: c.message_encoding,
-                                schema_name,
-                                schema_encoding,
-                            },
-                        );
-                    }
-                    Record::Message { header, data } => match channels.get(&header.channel_id) {
-                        Some(ch) => {
-                            summary.messages += 1;
-                            on_message(ch, header.log_time, &data)?;
-                        }
-                        None => summary.messages_on_unknown_channels += 1,
-                    },
-                    Record::Metadata(m) => {
-                        summary.metadata.insert(m.name, m.metadata);
-                    }
-                    Record::Footer(_) => saw_footer = true,
-                    _ => {}
                 }
             }
         }
     }
-    summary.complete = saw_footer && summary.stopped_by.is_none();
+    summary.complete = saw_footer && summary.stopped_by.is_none() && summary.skipped.is_empty();
     if !saw_footer && summary.stopped_by.is_none() {
         summary.stopped_by = Some("file ends without an MCAP footer".into());
     }
     Ok(summary)
+}
+
+enum Damage {
+    /// A record whose header is readable but whose content is not (bad CRC, bad compression).
+    Bad { end: u64, why: String },
+    /// A record header that cannot be right (unknown opcode, absurd length).
+    Garbage(String),
+    /// A record running past the end of the file: a cut, unless a valid chunk follows.
+    Truncated(String),
+}
+
+enum Handled {
+    Ok,
+    Footer,
+    Unparseable(String),
+}
+
+/// Schemas and channels seen so far (they come before the messages that use them).
+#[derive(Default)]
+struct Channels {
+    schemas: HashMap<u16, (String, String)>,
+    channels: HashMap<u16, ChannelInfo>,
+}
+
+impl Channels {
+    fn handle(
+        &mut self,
+        opcode: u8,
+        body: &[u8],
+        summary: &mut ReadSummary,
+        on_message: &mut impl FnMut(&ChannelInfo, u64, &[u8]) -> Result<(), BagError>,
+    ) -> Result<Handled, BagError> {
+        let record = match mcap::parse_record(opcode, body) {
+            Ok(r) => r,
+            Err(e) => return Ok(Handled::Unparseable(e.to_string())),
+        };
+        match record {
+            Record::Schema { header, .. } => {
+                self.schemas
+                    .insert(header.id, (header.name, header.encoding));
+            }
+            Record::Channel(c) => {
+                let (schema_name, schema_encoding) =
+                    self.schemas.get(&c.schema_id).cloned().unwrap_or_default();
+                self.channels.insert(
+                    c.id,
+                    ChannelInfo {
+                        topic: c.topic,
+                        message_encoding: c.message_encoding,
+                        schema_name,
+                        schema_encoding,
+                    },
+                );
+            }
+            Record::Message { header, data } => match self.channels.get(&header.channel_id) {
+                Some(ch) => {
+                    summary.messages += 1;
+                    on_message(ch, header.log_time, &data)?;
+                }
+                None => summary.messages_on_unknown_channels += 1,
+            },
+            Record::Metadata(m) => {
+                summary.metadata.insert(m.name, m.metadata);
+            }
+            Record::Footer(_) => return Ok(Handled::Footer),
+            _ => {}
+        }
+        Ok(Handled::Ok)
+    }
 }

@@ -99,7 +99,7 @@ fn cut_at_many_offsets_recovers_a_prefix_or_fails_clearly() {
 }
 
 #[test]
-fn corrupted_chunk_stops_there_and_keeps_what_came_before() {
+fn corrupted_chunk_is_skipped_and_reading_resumes_after_it() {
     let dir = tempfile::tempdir().unwrap();
     let bag = dir.path().join("c.mcap");
     let cfg = ExportConfig {
@@ -107,22 +107,82 @@ fn corrupted_chunk_stops_there_and_keeps_what_came_before() {
         compress: false,
         ..Default::default()
     };
-    export_bag(&[dataset(2000)], None, &bag, &cfg).unwrap();
-    let mut bytes = std::fs::read(&bag).unwrap();
-    let mid = bytes.len() / 2;
-    for b in &mut bytes[mid..mid + 16] {
-        *b ^= 0x5a;
-    }
-    std::fs::write(&bag, &bytes).unwrap();
+    let data = dataset(2000);
+    export_bag(std::slice::from_ref(&data), None, &bag, &cfg).unwrap();
+    let clean = std::fs::read(&bag).unwrap();
     let topics = TopicsConfig::from_toml_str(TOPICS).unwrap();
-    let r = import_bag(&bag, &topics).unwrap().report;
-    assert!(!r.read.complete);
-    let why = r.read.stopped_by.clone().unwrap();
-    assert!(
-        why.to_lowercase().contains("crc") || why.contains("record"),
-        "{why}"
-    );
-    assert!(r.rows > 500 && r.rows < 1100, "{} rows recovered", r.rows);
+    let full = import_bag(&bag, &topics).unwrap();
+    assert!(full.report.read.skipped.is_empty());
+    // Two kinds of damage in the middle: flipped bytes inside a chunk (its CRC fails, its length
+    // still holds) and flipped bytes over a record header (the reader must scan for the next
+    // chunk). Rows after the damage must come back, equal to the clean import's.
+    let mid = clean.len() / 2;
+    let header_at = chunk_offsets(&clean)
+        .into_iter()
+        .find(|&o| o > mid)
+        .expect("a chunk after the middle");
+    for (what, range) in [
+        ("chunk body", mid..mid + 16),
+        ("record header", header_at..header_at + 9),
+    ] {
+        let mut bytes = clean.clone();
+        for b in &mut bytes[range] {
+            *b ^= 0x5a;
+        }
+        std::fs::write(&bag, &bytes).unwrap();
+        let part = import_bag(&bag, &topics).unwrap();
+        let r = &part.report;
+        assert!(!r.read.complete, "{what}");
+        assert!(
+            r.read.stopped_by.is_none(),
+            "{what}: {:?}",
+            r.read.stopped_by
+        );
+        assert!(!r.read.skipped.is_empty(), "{what}");
+        let why = &r.read.skipped[0].reason;
+        assert!(
+            why.to_lowercase().contains("crc") || why.contains("resumed"),
+            "{what}: {why}"
+        );
+        let text = r.to_string();
+        assert!(
+            text.contains("skipped") && text.contains("DAMAGED"),
+            "{what}: {text}"
+        );
+        // One chunk (~16 KiB of ~2000 rows' messages) lost, the rest kept on both sides.
+        assert!(
+            r.rows > 1500 && r.rows < 2000,
+            "{what}: {} rows recovered",
+            r.rows
+        );
+        assert!(
+            part.segments.len() >= 2,
+            "{what}: the gap splits the output"
+        );
+        let last = part.segments.last().unwrap();
+        let f = &full.segments[0];
+        let n = f.t_s.len();
+        let k = last.t_s.len();
+        assert!(k > 100, "{what}: {k} rows after the damage");
+        for i in 0..k {
+            assert_eq!(last.t_s[i], f.t_s[n - k + i], "{what}");
+            assert_eq!(last.wrenches[i], f.wrenches[n - k + i], "{what}");
+        }
+    }
+}
+
+/// File offsets of the top-level chunk records of an MCAP file (opcode 0x06).
+fn chunk_offsets(bytes: &[u8]) -> Vec<usize> {
+    let mut at = 8;
+    let mut out = Vec::new();
+    while at + 9 <= bytes.len() {
+        let len = u64::from_le_bytes(bytes[at + 1..at + 9].try_into().unwrap()) as usize;
+        if bytes[at] == 0x06 {
+            out.push(at);
+        }
+        at += 9 + len;
+    }
+    out
 }
 
 /// A hand-built bag with the given (topic, type, encoding, [(log_ns, payload)]).
