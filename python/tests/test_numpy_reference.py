@@ -1,0 +1,48 @@
+"""The plain-numpy reference (safetensors + numpy, no Rust) reproduces `leap predict`."""
+
+from __future__ import annotations
+
+import csv
+import importlib.util
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+
+SCRIPT = Path(__file__).resolve().parents[1] / "leap_numpy_reference.py"
+WRENCH = ("fx_n", "fy_n", "fz_n", "tx_nm", "ty_nm", "tz_nm")
+
+
+def wrenches_of(path):
+    with open(path, newline="") as f:
+        return np.array([[float(r[c]) for c in WRENCH] for r in csv.DictReader(f)])
+
+
+def load_reference():
+    spec = importlib.util.spec_from_file_location("leap_numpy_reference", SCRIPT)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_reference_script_reproduces_leap_predict(cli, trained):
+    cli.ok("predict", "--model", "model", "--weights", "w.json", "--input", "test.csv", "--out", "pred_ref.csv")
+    r = subprocess.run([sys.executable, str(SCRIPT), "model", "w.json", "test.csv", "np.csv"],
+                       cwd=trained, capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    want = wrenches_of(trained / "pred_ref.csv")
+    got = wrenches_of(trained / "np.csv")
+    assert got.shape == want.shape
+    np.testing.assert_allclose(got, want, rtol=2e-5, atol=1e-6)
+
+
+def test_reference_members_are_not_all_alike(trained):
+    # The check above would pass trivially if members were identical and the
+    # weights summed to one; make sure the ensemble really differs per member.
+    ref = load_reference()
+    m = ref.NumpyLeap(trained / "model")
+    _, poses, _ = ref.read_pose_csv(trained / "test.csv")
+    members = m.members(poses[:50])
+    assert members.shape == (8, 50, 6)
+    assert np.ptp(members[:, :, 2], axis=0).max() > 1e-4
