@@ -34,7 +34,19 @@ def test_reference_script_reproduces_leap_predict(cli, trained):
     want = wrenches_of(trained / "pred_ref.csv")
     got = wrenches_of(trained / "np.csv")
     assert got.shape == want.shape
-    np.testing.assert_allclose(got, want, rtol=2e-5, atol=1e-6)
+    # f32 precision of a weighted sum: each member's output is float32 (summed in
+    # another order by numpy than by the Rust kernels), and adapted weights can be
+    # large with cancelling signs, so the error bound scales with
+    # sum_i |a_ic| |m_ic|, not with the result: a few float32 epsilons of that.
+    ref = load_reference()
+    m = ref.NumpyLeap(trained / "model")
+    _, poses, _ = ref.read_pose_csv(trained / "test.csv")
+    w = ref.load_weights(trained / "w.json")
+    scale = np.einsum("kc,knc->nc", np.abs(w), np.abs(m.members(poses).astype(np.float64)))
+    err = np.abs(got - want)
+    assert np.all(err <= 8 * np.finfo(np.float32).eps * scale + 1e-12), (err / scale).max()
+    # And where the weights do not amplify, plain relative agreement.
+    np.testing.assert_allclose(got[:, 3:5], want[:, 3:5], rtol=1e-4, atol=1e-9)
 
 
 def test_reference_members_are_not_all_alike(trained):
