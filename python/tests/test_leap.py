@@ -86,7 +86,8 @@ def test_adapt_equals_leap_adapt(trained, tmp_path):
     assert set(saved) == set(cli_w) and saved["model_fingerprint"] == cli_w["model_fingerprint"]
     again = leap.Weights.load(tmp_path / "py.json")
     assert again.report is None
-    np.testing.assert_array_equal(again.weights, w.weights)
+    # serde_json's default float parsing is correct to ~1 ulp, not always bit-exact.
+    np.testing.assert_allclose(again.weights, w.weights, rtol=1e-15, atol=0)
 
 
 def test_sim_record_equals_leap_sim_record(cli):
