@@ -10,6 +10,8 @@
 //! Pipeline: [`LeapModel::train`] -> [`LeapModel::build_ensemble`] ->
 //! [`LeapModel::save`] / [`LeapModel::load`] -> [`adapt`] on a [`Window`] ->
 //! [`predict_adapted`] (batched) or [`AdaptedPredictor`] (one sample at a time).
+//! Mechanisms of several actuators on one F/T sensor: [`multi`] (one shared ensemble,
+//! per-actuator weights), with references from known payloads in [`reference`].
 
 // Numeric kernels index several parallel arrays by the same loop variable;
 // iterator chains would obscure the formulas they implement.
@@ -24,8 +26,10 @@ pub mod features;
 pub mod metrics;
 pub mod mlp;
 pub mod model;
+pub mod multi;
 pub mod predict;
 pub mod progress;
+pub mod reference;
 pub mod scheme;
 pub mod synthetic;
 pub mod train;
@@ -45,6 +49,10 @@ pub use metrics::{
 };
 pub use mlp::Activation;
 pub use model::{LeapModel, ModelConfig};
+pub use multi::{
+    adapt_multi, carried_member_outputs, carry_wrench, predict_multi, ActuatorInputs,
+    MultiAdaptation, MultiEnsembleWeights, MultiWindow,
+};
 pub use predict::{predict_adapted, AdaptedPredictor};
 pub use progress::{NoProgress, Progress};
 pub use scheme::DamageScheme;
