@@ -28,6 +28,9 @@
 //! * Binary (`.leapbin`): see [`binary`] for the layout. Reads back bit-identical
 //!   to what was written and identical to the CSV of the same rows.
 //!
+//! * Wrist recordings (a platform pose, one servo angle per HSA, the base
+//!   wrench, per-HSA labels): see [`wrist`].
+//!
 //! Writers ([`create_writer`], [`write_atomic`]) write to a temporary file in
 //! the destination directory and rename it into place when complete.
 
@@ -37,6 +40,7 @@ pub mod csv_io;
 pub mod error;
 pub mod row;
 pub mod sink;
+pub mod wrist;
 
 use std::io::Read;
 use std::path::{Path, PathBuf};

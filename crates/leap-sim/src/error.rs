@@ -47,6 +47,17 @@ pub enum SimError {
         #[source]
         source: Box<DataError>,
     },
+    /// The wrist's statics failed: no equilibrium, or one outside an HSA's
+    /// physical range (names the servo angles, the pose and the residual).
+    #[error("wrist statics: {message}")]
+    Statics { message: String },
+    /// The wrist's mechanism refused an input (an unreachable pose, a bad file).
+    #[error("{what}: {source}")]
+    Mechanism {
+        what: String,
+        #[source]
+        source: leap_mechanism::MechanismError,
+    },
     /// The campaign folder could not be prepared.
     #[error("{path}: {source}")]
     Io {

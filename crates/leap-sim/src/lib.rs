@@ -11,6 +11,8 @@
 //!   memory) and [`evaluate_wrenches`] (quasi-static, for `leap sim wrench`).
 //! * [`campaign`]: the paper's training campaign, [`run_campaign`] to a folder
 //!   with a manifest, [`campaign_segments`] in memory.
+//! * [`wrist`]: the paper's 6-DoF soft wrist: six twin HSAs on a mechanism
+//!   file, the platform's statics, camera / servo / F/T sensors, recordings.
 
 pub mod campaign;
 pub mod error;
@@ -19,6 +21,7 @@ pub mod progress;
 pub mod record;
 pub mod resample;
 pub mod sensors;
+pub mod wrist;
 
 pub use campaign::{
     campaign_plan, campaign_segments, campaign_segments_with_progress, run_campaign, CampaignItem,

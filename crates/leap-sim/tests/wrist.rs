@@ -1,0 +1,222 @@
+//! The simulated wrist: the servo-twist convention shared with LEAP, the
+//! statics' balance (a physics bound that fails if a frame or sign is
+//! wrong), non-convergence reported, recordings deterministic and balanced.
+
+use leap_hsa::{DamageState, HsaModel, HsaSpec, Specimen};
+use leap_mechanism::{apply_increment, transport_wrench, Mechanism};
+use leap_sim::wrist::{
+    record_wrist, slot_handedness, Payload, WristModel, WristRecordSpec, WristSensorConfig,
+    WristSpec,
+};
+use leap_sim::SimError;
+use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3, Vector6};
+
+fn damaged_wrist() -> WristSpec {
+    let m = Mechanism::paper_wrist();
+    let mut spec = WristSpec::intact(m, &[11, 12, 13, 14, 15, 16]).unwrap();
+    spec.hsas[1].damage = DamageState::parse("VC A1").unwrap();
+    spec.hsas[3].damage = DamageState::parse("B C2").unwrap();
+    spec.hsas[4].damage = DamageState::parse("VC B3").unwrap();
+    spec.hsas[4].repairs = DamageState::parse("VC B3").unwrap().coordinates().to_vec();
+    spec
+}
+
+fn close(a: &[f64; 6], b: &[f64; 6], force_tol: f64, torque_tol: f64) -> bool {
+    (0..3).all(|k| (a[k] - b[k]).abs() <= force_tol)
+        && (3..6).all(|k| (a[k] - b[k]).abs() <= torque_tol)
+}
+
+#[test]
+fn twin_servo_twist_is_the_lattice_twist() {
+    // wrench(T, s) == Rz(s) . wrench(Rz(-s) T, 0): the LEAP input of a wrist
+    // HSA is its top in the servo-turned base frame, with no servo input.
+    let m = Mechanism::paper_wrist();
+    let spec = HsaSpec {
+        handedness: slot_handedness(&m, 0),
+        ..HsaSpec::intact(Specimen::Seeded(5))
+    };
+    let hsa = HsaModel::build(&spec).unwrap();
+    for (k, s) in [-1.2f64, -0.4, 0.0, 0.7, 1.5].into_iter().enumerate() {
+        let t = Isometry3::from_parts(
+            Translation3::new(0.001 * k as f64, -0.0015, 0.069 + 0.0005 * k as f64),
+            UnitQuaternion::from_euler_angles(0.02, -0.03 * k as f64, 0.3 - 0.2 * k as f64),
+        );
+        let direct = hsa.wrench_quasi_static(&t, s);
+        let turned = Isometry3::rotation(Vector3::z() * s);
+        let lat = hsa.wrench_quasi_static(&(turned.inverse() * t), 0.0);
+        let back = transport_wrench(&turned, &[lat[0], lat[1], lat[2], lat[3], lat[4], lat[5]]);
+        let d: Vec<f64> = (0..6).map(|i| direct[i]).collect();
+        for i in 0..6 {
+            assert!(
+                (d[i] - back[i]).abs() < 1e-9 * (1.0 + d[i].abs()),
+                "servo {s}: {d:?} vs {back:?}"
+            );
+        }
+    }
+}
+
+#[test]
+fn equilibrium_balances_weight_payload_and_external_load() {
+    let mut spec = damaged_wrist();
+    spec.payload = Some(Payload {
+        mass_kg: 0.05,
+        com_in_platform_m: Vector3::new(0.01, -0.005, 0.02),
+    });
+    let wrist = WristModel::build(&spec).unwrap();
+    let m = wrist.mechanism().clone();
+    let servo = m
+        .inverse_kinematics_rigid(&apply_increment(
+            &m.rest_platform_pose(),
+            &Vector6::new(0.002, -0.001, 0.001, 0.0, 0.02, 0.03),
+        ))
+        .unwrap();
+    let external = [0.4, -0.3, -1.0, 0.01, -0.005, 0.02];
+    let eq = wrist.equilibrium(&servo, &|_| external, None).unwrap();
+    assert!(eq.iterations > 0);
+    // Residual small.
+    assert!(
+        close(&eq.residual, &[0.0; 6], 1e-6, 5e-8),
+        "{:?}",
+        eq.residual
+    );
+    // Base F/T = weight of platform + payload + external, about the base origin.
+    let g = wrist.gravity_wrench(&eq.t_base_platform, &spec.gravity_in_base_mps2);
+    let p = eq.t_base_platform.translation.vector;
+    let f = Vector3::new(external[0], external[1], external[2]);
+    let tau = Vector3::new(external[3], external[4], external[5]) + p.cross(&f);
+    let expect = [
+        g[0] + f.x,
+        g[1] + f.y,
+        g[2] + f.z,
+        g[3] + tau.x,
+        g[4] + tau.y,
+        g[5] + tau.z,
+    ];
+    assert!(
+        close(&eq.base_wrench, &expect, 1e-5, 1e-6),
+        "{:?} vs {expect:?}",
+        eq.base_wrench
+    );
+    // Total weight is what the sensor sees along gravity.
+    let weight = (0.06 + 0.05) * 9.80665;
+    assert!((eq.base_wrench[2] - (f.z - weight)).abs() < 1e-5);
+    // Per-actuator wrenches carried to the base frame sum to the base wrench.
+    let mut sum = [0.0; 6];
+    for i in 0..6 {
+        let w = transport_wrench(&m.t_base_actuator(i, servo[i]), &eq.actuator_wrenches[i]);
+        for k in 0..6 {
+            sum[k] += w[k];
+        }
+    }
+    assert!(close(&sum, &eq.base_wrench, 1e-9, 1e-10));
+    // The load moved the platform away from the rigid pose, by a plausible amount.
+    let rigid = m.forward_kinematics_rigid(&servo).unwrap();
+    let sag = (eq.t_base_platform.translation.vector - rigid.translation.vector).norm();
+    assert!(sag > 1e-5 && sag < 0.01, "deflection {sag} m");
+}
+
+#[test]
+fn pose_dependent_contact_reaches_balance() {
+    // A stiff spring floor pushing up on the platform when it goes below a
+    // height: the equilibrium must sit on the spring with matching force.
+    let wrist = WristModel::build(&damaged_wrist()).unwrap();
+    let rest_z = wrist.mechanism().rest_platform_pose().translation.vector.z;
+    let floor = rest_z - 0.0005;
+    let k = 2000.0;
+    let contact = move |t: &Isometry3<f64>| {
+        let pen = (floor - t.translation.vector.z).max(0.0);
+        [0.0, 0.0, k * pen - 2.0, 0.0, 0.0, 0.0]
+    };
+    let eq = wrist.equilibrium(&[0.0; 6], &contact, None).unwrap();
+    let pen = (floor - eq.t_base_platform.translation.vector.z).max(0.0);
+    let applied_fz = k * pen - 2.0;
+    let weight = 0.06 * 9.80665;
+    assert!((eq.base_wrench[2] - (applied_fz - weight)).abs() < 1e-5);
+}
+
+#[test]
+fn overload_is_reported_not_solved() {
+    let wrist = WristModel::build(&damaged_wrist()).unwrap();
+    let crush = [0.0, 0.0, -500.0, 0.0, 0.0, 0.0];
+    match wrist.equilibrium(&[0.0; 6], &|_| crush, None) {
+        Err(SimError::Statics { message }) => assert!(!message.is_empty()),
+        other => panic!("a 500 N push must not give an equilibrium: {other:?}"),
+    }
+    // Bad servo input.
+    assert!(wrist.equilibrium(&[0.0; 5], &|_| [0.0; 6], None).is_err());
+    assert!(wrist.equilibrium(&[9.0; 6], &|_| [0.0; 6], None).is_err());
+}
+
+#[test]
+fn handedness_mismatch_is_refused() {
+    let mut spec = damaged_wrist();
+    spec.hsas[2].handedness = leap_hsa::Handedness::CounterClockwise;
+    assert!(matches!(
+        WristModel::build(&spec),
+        Err(SimError::InvalidSpec { .. })
+    ));
+}
+
+#[test]
+fn recordings_are_deterministic_and_balanced() {
+    let mut spec = WristRecordSpec::new(damaged_wrist(), 3.0, 7);
+    spec.arm_tilt_max_rad = 0.3;
+    let a = record_wrist(&spec).unwrap();
+    let b = record_wrist(&spec).unwrap();
+    assert_eq!(a, b);
+    assert_eq!(a.len(), 300);
+    let m = Mechanism::paper_wrist();
+    let wrist = WristModel::build(&spec.wrist).unwrap();
+    let mut loaded = 0;
+    for k in 0..a.len() {
+        // truth: base wrench = gravity + applied hand load
+        let t = &a.t_base_platform_true[k];
+        let g = Vector3::from(a.gravity_in_base_mps2[k]);
+        let gw = wrist.gravity_wrench(t, &g);
+        let e = a.external_wrench_true[k];
+        let f = Vector3::new(e[0], e[1], e[2]);
+        let tau = Vector3::new(e[3], e[4], e[5]) + t.translation.vector.cross(&f);
+        let expect = [
+            gw[0] + f.x,
+            gw[1] + f.y,
+            gw[2] + f.z,
+            gw[3] + tau.x,
+            gw[4] + tau.y,
+            gw[5] + tau.z,
+        ];
+        assert!(
+            close(&a.base_wrench_true[k], &expect, 1e-5, 1e-6),
+            "sample {k}"
+        );
+        if f.norm() > 0.2 {
+            loaded += 1;
+        }
+    }
+    assert!(loaded > 30, "hand loads present in {loaded} samples");
+    // measured differs from truth by sensor noise of the stated size
+    let dz: Vec<f64> = (0..a.len())
+        .map(|k| {
+            a.t_base_platform_measured[k].translation.vector.z
+                - a.t_base_platform_true[k].translation.vector.z
+        })
+        .collect();
+    let rms = (dz.iter().map(|d| d * d).sum::<f64>() / dz.len() as f64).sqrt();
+    assert!(rms > 1e-4 && rms < 1e-3, "camera z noise rms {rms}");
+    // servos never exceed the speed limit
+    let step = m.servo_speed_rad_s() / 100.0 + 1e-12;
+    for k in 1..a.len() {
+        for i in 0..6 {
+            assert!((a.servo_true_rad[k][i] - a.servo_true_rad[k - 1][i]).abs() <= step);
+        }
+    }
+    // per-HSA inputs are derived from the measured channels
+    let inputs = a.actuator_inputs_measured(&m);
+    assert_eq!(inputs.len(), 6);
+    assert_eq!(inputs[0].len(), a.len());
+    // a different seed gives a different recording
+    let mut other = spec.clone();
+    other.seed = 8;
+    other.sensors = WristSensorConfig::none();
+    let c = record_wrist(&other).unwrap();
+    assert_ne!(c.t_base_platform_true, a.t_base_platform_true);
+}
