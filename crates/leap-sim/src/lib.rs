@@ -13,6 +13,9 @@
 //!   with a manifest, [`campaign_segments`] in memory.
 //! * [`wrist`]: the paper's 6-DoF soft wrist: six twin HSAs on a mechanism
 //!   file, the platform's statics, camera / servo / F/T sensors, recordings.
+//! * [`tracing`]: the paper's tracing task: a contour, stylus contact with
+//!   friction, and the arm's force-steered controller driven by an estimated
+//!   wrench.
 
 pub mod campaign;
 pub mod error;
@@ -21,6 +24,7 @@ pub mod progress;
 pub mod record;
 pub mod resample;
 pub mod sensors;
+pub mod tracing;
 pub mod wrist;
 
 pub use campaign::{
