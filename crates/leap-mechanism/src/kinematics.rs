@@ -8,6 +8,10 @@
 //! Pose increments are `(v, w)` in the base frame, applied as
 //! `T <- (exp(w), v) * T` about the platform origin: `t += v`, `R = exp(w) R`.
 
+// Fixed-size per-axis arrays (6 pose axes, 4 features) read clearest with
+// index loops.
+#![allow(clippy::needless_range_loop)]
+
 use nalgebra::{Isometry3, Matrix6, Point3, Translation3, UnitQuaternion, Vector3, Vector6};
 use serde::{Deserialize, Serialize};
 

@@ -335,7 +335,7 @@ impl Mechanism {
         });
         let sv = jac_scaled.singular_values();
         let rcond = sv.min() / sv.max();
-        if !(rcond >= MIN_RECIPROCAL_CONDITION) {
+        if rcond.is_nan() || rcond < MIN_RECIPROCAL_CONDITION {
             return Err(err(
                 "geometry",
                 format!(
