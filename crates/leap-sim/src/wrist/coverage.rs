@@ -10,6 +10,10 @@
 //! counter-clockwise and the paper's wrist is all clockwise: the same lattice
 //! motion then has opposite raw twist.
 
+// Fixed-size per-axis arrays (6 pose axes, 4 features) read clearest with
+// index loops.
+#![allow(clippy::needless_range_loop)]
+
 use nalgebra::{Isometry3, Vector3};
 use serde::{Deserialize, Serialize};
 

@@ -13,6 +13,10 @@
 //! * Arm tilt: the arm holding the wrist turns it, so gravity (platform and
 //!   payload weight) changes direction in the base frame.
 
+// Fixed-size per-axis arrays (6 pose axes, 4 features) read clearest with
+// index loops.
+#![allow(clippy::needless_range_loop)]
+
 use leap_mechanism::{apply_increment, Mechanism, RangeOfMotion};
 use nalgebra::{Isometry3, UnitQuaternion, Vector3, Vector6};
 use rand::{RngExt, SeedableRng};

@@ -6,8 +6,10 @@
 //! speed limit, the hand load and gravity are evaluated, the platform's
 //! equilibrium is solved (warm-started from the previous sample, with the
 //! previous Jacobian), and the instruments read the result. If the statics
-//! do not converge (a hand load the HSAs cannot carry, buckling), the hand is
-//! taken to yield: the load is halved, up to four times, and the recording
+//! fail from the warm start, they start again from the rigid pose; if they
+//! still fail (a hand load the HSAs cannot carry, buckling, or an equilibrium
+//! outside an HSA's range), the hand is taken to yield: the load is halved,
+//! up to three times, then removed, and the recording
 //! keeps the load actually applied (in its truth channels) and counts it. If
 //! even the unloaded wrist fails, the recording is an error.
 
@@ -231,15 +233,23 @@ pub fn record_wrist_with_progress(
             g0
         };
         let load = hand.at(t);
+        // Warm start first; on failure, start again from the rigid pose at the
+        // same load, then let the hand yield (half the load, up to three
+        // times, then none).
         let mut scale = 1.0;
         let mut attempt = 0;
+        let mut warm = pose;
         let eq = loop {
             let applied = load.map(|w| w * scale);
             let ext = move |_: &Isometry3<f64>| applied;
-            match model.equilibrium_with(&servo, &gravity, &ext, pose.as_ref(), &mut jac) {
+            match model.equilibrium_with(&servo, &gravity, &ext, warm.as_ref(), &mut jac) {
                 Ok(eq) => break eq,
                 Err(e) => {
                     jac = None;
+                    if warm.is_some() {
+                        warm = None;
+                        continue;
+                    }
                     attempt += 1;
                     if attempt > 4 {
                         return Err(SimError::Statics {

@@ -8,6 +8,10 @@
 //! excursion along that axis, end to end; the parasitic motion on the other
 //! axes is reported too. Nothing here is tuned: the twin stands as calibrated.
 
+// Fixed-size per-axis arrays (6 pose axes, 4 features) read clearest with
+// index loops.
+#![allow(clippy::needless_range_loop)]
+
 use leap_mechanism::{displaced, increment_between, RangeOfMotion};
 use serde::{Deserialize, Serialize};
 

@@ -21,6 +21,10 @@
 //! the platform's total load (gravity of platform and payload plus the
 //! external wrench), torque about the base origin.
 
+// Fixed-size per-axis arrays (6 pose axes, 4 features) read clearest with
+// index loops.
+#![allow(clippy::needless_range_loop)]
+
 use leap_hsa::{HsaModel, HsaSpec};
 use leap_mechanism::{apply_increment, transport_wrench, Mechanism};
 use nalgebra::{Isometry3, Matrix6, Point3, Vector3, Vector6};
