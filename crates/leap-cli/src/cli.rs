@@ -106,6 +106,12 @@ pub enum SimCommand {
     Record(RecordArgs),
     /// The paper's training campaign (table "Data Quantity for Training"), scaled.
     Campaign(CampaignArgs),
+    /// Record the simulated 6-DoF soft wrist (teleoperation, hand loads, noisy camera,
+    /// servo feedback and base F/T sensor at 100 Hz) into the wrist dataset CSV.
+    WristRecord(crate::cmd::wrist_sim::WristRecordArgs),
+    /// Range of motion of the simulated wrist beside the paper's table, and coverage of
+    /// its per-HSA inputs by a single-HSA campaign.
+    WristRom(crate::cmd::wrist_sim::WristRomArgs),
 }
 
 /// Which simulated HSA: its damages, repairs, manufacturing deviations and handedness.

@@ -47,6 +47,8 @@ fn run(args: cli::Cli) -> anyhow::Result<()> {
         Command::Sim(SimCommand::Wrench(a)) => cmd::sim::wrench(a),
         Command::Sim(SimCommand::Record(a)) => cmd::sim::record(a),
         Command::Sim(SimCommand::Campaign(a)) => cmd::sim::campaign(a),
+        Command::Sim(SimCommand::WristRecord(a)) => cmd::wrist_sim::record(a),
+        Command::Sim(SimCommand::WristRom(a)) => cmd::wrist_sim::rom(a),
         Command::Train(a) => cmd::train::run(a),
         Command::Adapt(a) => cmd::adapt::run(a),
         Command::Predict(a) => cmd::predict::run(a),

@@ -8,3 +8,4 @@ pub mod predict;
 pub mod ros2;
 pub mod sim;
 pub mod train;
+pub mod wrist_sim;

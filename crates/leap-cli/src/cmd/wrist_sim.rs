@@ -1,0 +1,338 @@
+//! `leap sim wrist-record` and `leap sim wrist-rom`: the simulated 6-DoF soft
+//! wrist from the command line. A mechanism file (`--mechanism`, default the
+//! paper's wrist) says where the HSAs sit; per-slot flags say which printed
+//! specimen sits in each slot and how it is damaged or repaired.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{bail, Context, Result};
+use clap::Args;
+use leap_hsa::{DamageCoordinate, DamageState, Specimen};
+use leap_mechanism::Mechanism;
+use leap_sim::wrist::{
+    input_coverage, range_of_motion, record_wrist_with_progress, HandLoadConfig, Payload,
+    WristRecordSpec, WristRecording, WristSensorConfig, WristSpec,
+};
+use leap_sim::SimProgress;
+use nalgebra::Vector3;
+
+use crate::progress::CliProgress;
+
+/// Which wrist: mechanism file and the HSA in each slot.
+#[derive(Debug, Args, Clone)]
+pub struct WristArgs {
+    /// Mechanism file (TOML; see crates/leap-mechanism/examples/paper_wrist.toml).
+    /// Default: the paper's wrist.
+    #[arg(long)]
+    pub mechanism: Option<PathBuf>,
+    /// Damages per slot (slots numbered from 0, in the mechanism file's order), e.g.
+    /// "1: VC A1; 3: B C2, HC B3". Slots not named are intact.
+    #[arg(long, default_value = "")]
+    pub damage: String,
+    /// Glued cut links per slot, same form, e.g. "1: VC A1" (each must be among that slot's damages).
+    #[arg(long, default_value = "")]
+    pub repair: String,
+    /// Specimen seeds, one per slot, comma separated (each seed is one printed HSA).
+    /// Default: 101, 102, ... for slots 0, 1, ...
+    #[arg(long)]
+    pub specimen_seeds: Option<String>,
+    /// Payload mass bolted to the platform [kg] (0: none).
+    #[arg(long, default_value_t = 0.0)]
+    pub payload_kg: f64,
+    /// Payload centre of mass in the platform frame, "x,y,z" [m].
+    #[arg(long, default_value = "0,0,0.02")]
+    pub payload_com_m: String,
+}
+
+#[derive(Debug, Args)]
+pub struct WristRecordArgs {
+    #[command(flatten)]
+    pub wrist: WristArgs,
+    /// Length of the recording [s].
+    #[arg(long, default_value_t = 60.0)]
+    pub seconds: f64,
+    /// Seed of the motions, loads and sensor noise.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Largest tilt of the wrist by the arm [rad] (0: upright).
+    #[arg(long, default_value_t = 0.0)]
+    pub arm_tilt_rad: f64,
+    /// No hand loads on the platform (the F/T sensor then sees only weights).
+    #[arg(long)]
+    pub no_loads: bool,
+    /// Perfect instruments (no camera, servo or F/T noise).
+    #[arg(long)]
+    pub no_noise: bool,
+    /// Output CSV (wrist dataset schema).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Also write the simulator's truth (poses, servo angles, wrenches, loads) as JSON here.
+    #[arg(long)]
+    pub truth: Option<PathBuf>,
+}
+
+#[derive(Debug, Args)]
+pub struct WristRomArgs {
+    #[command(flatten)]
+    pub wrist: WristArgs,
+    /// Also compare the per-HSA inputs of a recording this long [s] with a
+    /// single-HSA campaign's poses (0: skip).
+    #[arg(long, default_value_t = 60.0)]
+    pub coverage_seconds: f64,
+    /// Seed of the coverage recordings.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Write the range of motion (and coverage) as JSON here.
+    #[arg(long)]
+    pub json: Option<PathBuf>,
+}
+
+fn per_slot(text: &str, flag: &str, slots: usize) -> Result<Vec<Option<DamageState>>> {
+    let mut out = vec![None; slots];
+    for part in text.split(';').map(str::trim).filter(|p| !p.is_empty()) {
+        let Some((slot, list)) = part.split_once(':') else {
+            bail!("{flag} {text:?}: \"{part}\" is not of the form \"SLOT: DAMAGES\"");
+        };
+        let slot: usize = slot.trim().parse().with_context(|| {
+            format!("{flag} {text:?}: slot \"{}\" is not a number", slot.trim())
+        })?;
+        if slot >= slots {
+            bail!(
+                "{flag} {text:?}: slot {slot} does not exist (the mechanism has slots 0..{})",
+                slots - 1
+            );
+        }
+        if out[slot].is_some() {
+            bail!("{flag} {text:?}: slot {slot} is named twice");
+        }
+        let state = DamageState::parse(list.trim())
+            .with_context(|| format!("{flag} {text:?}, slot {slot}"))?;
+        out[slot] = Some(state);
+    }
+    Ok(out)
+}
+
+/// Parse "x,y,z".
+fn vector3(text: &str, flag: &str) -> Result<Vector3<f64>> {
+    let v: Vec<f64> = text
+        .split(',')
+        .map(|s| s.trim().parse::<f64>())
+        .collect::<std::result::Result<_, _>>()
+        .with_context(|| format!("{flag} {text:?}: expected three numbers \"x,y,z\""))?;
+    if v.len() != 3 || v.iter().any(|x| !x.is_finite()) {
+        bail!("{flag} {text:?}: expected three finite numbers \"x,y,z\"");
+    }
+    Ok(Vector3::new(v[0], v[1], v[2]))
+}
+
+/// The mechanism named by `--mechanism`, or the paper's wrist.
+pub fn load_mechanism(path: Option<&Path>) -> Result<Mechanism> {
+    match path {
+        Some(p) => Mechanism::load(p).with_context(|| format!("--mechanism {}", p.display())),
+        None => Ok(Mechanism::paper_wrist()),
+    }
+}
+
+/// The wrist named by the common flags, validated.
+pub fn wrist_spec(a: &WristArgs) -> Result<WristSpec> {
+    let m = load_mechanism(a.mechanism.as_deref())?;
+    let n = m.actuator_count();
+    let seeds: Vec<u64> = match &a.specimen_seeds {
+        Some(text) => text
+            .split(',')
+            .map(|s| s.trim().parse::<u64>())
+            .collect::<std::result::Result<_, _>>()
+            .with_context(|| {
+                format!("--specimen-seeds {text:?}: expected comma-separated integers")
+            })?,
+        None => (0..n as u64).map(|i| 101 + i).collect(),
+    };
+    if seeds.len() != n {
+        bail!(
+            "--specimen-seeds: {} seeds given, the mechanism \"{}\" has {n} slots",
+            seeds.len(),
+            m.name()
+        );
+    }
+    let damages = per_slot(&a.damage, "--damage", n)?;
+    let repairs = per_slot(&a.repair, "--repair", n)?;
+    let mut spec = WristSpec::intact(m, &seeds)?;
+    for (i, h) in spec.hsas.iter_mut().enumerate() {
+        h.specimen = Specimen::Seeded(seeds[i]);
+        if let Some(d) = &damages[i] {
+            h.damage = d.clone();
+        }
+        if let Some(r) = &repairs[i] {
+            h.repairs = r.coordinates().to_vec();
+        }
+        h.validate()
+            .with_context(|| format!("--repair for slot {i} (damage \"{}\")", h.damage))?;
+    }
+    if !(a.payload_kg.is_finite() && a.payload_kg >= 0.0) {
+        bail!("--payload-kg {}: must be a mass >= 0", a.payload_kg);
+    }
+    if a.payload_kg > 0.0 {
+        spec.payload = Some(Payload {
+            mass_kg: a.payload_kg,
+            com_in_platform_m: vector3(&a.payload_com_m, "--payload-com-m")?,
+        });
+    }
+    Ok(spec)
+}
+
+fn repairs_text(r: &[DamageCoordinate]) -> String {
+    r.iter()
+        .map(|c| c.to_string())
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+/// The recording as one wrist dataset segment (the measured channels).
+pub fn to_segment(rec: &WristRecording) -> leap_data::wrist::WristSegment {
+    leap_data::wrist::WristSegment {
+        hsas: (0..rec.specimens.len())
+            .map(|i| leap_data::wrist::HsaLabel {
+                specimen: rec.specimens[i].clone(),
+                damage: rec.damages[i].clone(),
+                repairs: rec.repairs[i].clone(),
+            })
+            .collect(),
+        t_s: rec.t_s.clone(),
+        t_base_platform: rec.t_base_platform_measured.clone(),
+        servo_rad: rec.servo_measured_rad.clone(),
+        base_wrench: rec.base_wrench_measured.clone(),
+    }
+}
+
+pub fn record(args: WristRecordArgs) -> Result<()> {
+    if !(args.seconds.is_finite() && args.seconds > 0.0) {
+        bail!("--seconds {}: must be a positive duration", args.seconds);
+    }
+    let wrist = wrist_spec(&args.wrist)?;
+    let summary: Vec<String> = wrist
+        .hsas
+        .iter()
+        .enumerate()
+        .map(|(i, h)| {
+            let mut s = format!("{i}: [{}]", h.damage);
+            if !h.repairs.is_empty() {
+                s.push_str(&format!(" repaired [{}]", repairs_text(&h.repairs)));
+            }
+            s
+        })
+        .collect();
+    let mut spec = WristRecordSpec::new(wrist, args.seconds, args.seed);
+    spec.arm_tilt_max_rad = args.arm_tilt_rad;
+    if args.no_loads {
+        spec.loads = HandLoadConfig::none();
+    }
+    if args.no_noise {
+        spec.sensors = WristSensorConfig::none();
+    }
+    let progress = CliProgress::new();
+    let rows = (args.seconds * spec.sample_hz).round() as u64;
+    SimProgress::start(&progress, "wrist recording", rows);
+    let started = std::time::Instant::now();
+    let rec =
+        record_wrist_with_progress(&spec, &progress).context("simulating the wrist recording")?;
+    SimProgress::finish(&progress);
+    let elapsed = started.elapsed().as_secs_f64();
+    leap_data::wrist::write_wrist_csv(&args.out, &[to_segment(&rec)])
+        .with_context(|| format!("writing {}", args.out.display()))?;
+    if let Some(truth) = &args.truth {
+        crate::io::write_json(truth, &rec)
+            .with_context(|| format!("writing {}", truth.display()))?;
+    }
+    println!(
+        "recorded {:.1} s of the wrist \"{}\" ({}) -> {} ({} rows; {:.1} s to simulate, {:.2} Newton iterations per sample, {} samples with a reduced hand load)",
+        args.seconds,
+        rec.mechanism_name,
+        summary.join("; "),
+        args.out.display(),
+        rec.len(),
+        elapsed,
+        rec.newton_iterations as f64 / rec.len().max(1) as f64,
+        rec.load_reductions
+    );
+    Ok(())
+}
+
+pub fn rom(args: WristRomArgs) -> Result<()> {
+    let wrist = wrist_spec(&args.wrist)?;
+    let report = range_of_motion(&wrist).context("simulating the range of motion")?;
+    let names = ["X", "Y", "Z", "roll", "pitch", "yaw"];
+    let units = ["mm", "mm", "mm", "rad", "rad", "rad"];
+    let scale = [1e3, 1e3, 1e3, 1.0, 1.0, 1.0];
+    let (p, r, s) = (
+        report.paper.as_array(),
+        report.rigid.as_array(),
+        report.simulated.as_array(),
+    );
+    println!(
+        "range of motion of \"{}\" (stroke, end to end)",
+        wrist.mechanism.name()
+    );
+    println!(
+        "{:<6} {:>10} {:>12} {:>12} {:>10}  unit",
+        "axis", "paper", "rigid IK", "simulated", "sim/paper"
+    );
+    for k in 0..6 {
+        println!(
+            "{:<6} {:>10.3} {:>12.3} {:>12.3} {:>10.2}  {}",
+            names[k],
+            p[k] * scale[k],
+            r[k] * scale[k],
+            s[k] * scale[k],
+            report.simulated_over_paper[k],
+            units[k]
+        );
+    }
+    let coverage = if args.coverage_seconds > 0.0 {
+        if !args.coverage_seconds.is_finite() {
+            bail!(
+                "--coverage-seconds {}: must be a duration",
+                args.coverage_seconds
+            );
+        }
+        let c = input_coverage(&wrist, args.coverage_seconds, args.seed)
+            .context("simulating the coverage recordings")?;
+        println!(
+            "per-HSA inputs of {:.0} s of wrist data inside the single-HSA campaign's {:.1}-{:.1}% range \
+             ({:.0} s of intact counter-clockwise HSAs): length, lateral, tilt, twist; all four",
+            c.wrist_seconds,
+            c.quantile * 100.0,
+            100.0 - c.quantile * 100.0,
+            c.reference_seconds
+        );
+        for (label, list) in [
+            ("raw twist", &c.per_actuator_raw),
+            ("handed twist", &c.per_actuator_handed),
+        ] {
+            println!("  {label}:");
+            for (i, a) in list.iter().enumerate() {
+                println!(
+                    "    HSA {i}: {:>5.1}% {:>5.1}% {:>5.1}% {:>5.1}%; all {:>5.1}%",
+                    a.per_feature[0] * 100.0,
+                    a.per_feature[1] * 100.0,
+                    a.per_feature[2] * 100.0,
+                    a.per_feature[3] * 100.0,
+                    a.all * 100.0
+                );
+            }
+        }
+        Some(c)
+    } else {
+        None
+    };
+    if let Some(path) = &args.json {
+        let value = serde_json::json!({
+            "mechanism": wrist.mechanism.name(),
+            "range_of_motion": report,
+            "coverage": coverage,
+        });
+        crate::io::write_json(path, &value)
+            .with_context(|| format!("writing {}", path.display()))?;
+        println!("wrote {}", path.display());
+    }
+    Ok(())
+}
