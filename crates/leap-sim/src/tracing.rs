@@ -111,6 +111,9 @@ pub struct Contour {
     /// Arc length of each point from the path's start.
     s: Vec<f64>,
     length_m: f64,
+    /// Index range of the wave (between the run-outs) in `points`.
+    first: usize,
+    last: usize,
 }
 
 impl Contour {
@@ -194,6 +197,8 @@ impl Contour {
             points,
             s,
             length_m,
+            first,
+            last,
         })
     }
 
@@ -263,10 +268,47 @@ impl Contour {
         let a = self.points[i - 1];
         let seg = self.points[i] - a;
         let len = seg.norm();
-        let t = seg / len;
-        let n_plan = Vector2::new(t.y, -t.x);
-        let s_m = self.s[i - 1] + u * len;
-        let d_plan = (q - (a + seg * u)).dot(&n_plan);
+        let (n_plan, s_m, d_plan) = if i > self.first && i <= self.last {
+            // On the wave: refine on the analytic curve so that distance and
+            // normal are smooth (a polyline's normal jumps at every vertex,
+            // and the statics' Newton would see those jumps as force kinks).
+            let sp = &self.spec;
+            let k = 2.0 * std::f64::consts::PI / sp.wavelength_m;
+            let mut x = a.x + seg.x * u;
+            for _ in 0..4 {
+                let (sn, cs) = (k * x).sin_cos();
+                let (y, dy, ddy) = (
+                    sp.amplitude_m * sn,
+                    sp.amplitude_m * k * cs,
+                    -sp.amplitude_m * k * k * sn,
+                );
+                let f = (x - q.x) + (y - q.y) * dy;
+                let df = 1.0 + dy * dy + (y - q.y) * ddy;
+                if df.abs() < 1e-12 {
+                    break;
+                }
+                x -= f / df;
+            }
+            let x = x.clamp(0.0, sp.span_x_m);
+            let (sn, cs) = (k * x).sin_cos();
+            let c = Vector2::new(x, sp.amplitude_m * sn);
+            let dy = sp.amplitude_m * k * cs;
+            let n_plan = Vector2::new(dy, -1.0) / (1.0 + dy * dy).sqrt();
+            // Arc length: the main points are uniform in x.
+            let f = x / sp.span_x_m * (self.last - self.first) as f64;
+            let j = (f.floor() as usize).min(self.last - self.first - 1);
+            let w = f - j as f64;
+            let s_m = self.s[self.first + j] * (1.0 - w) + self.s[self.first + j + 1] * w;
+            (n_plan, s_m, (q - c).dot(&n_plan))
+        } else {
+            let t = seg / len;
+            let n_plan = Vector2::new(t.y, -t.x);
+            (
+                n_plan,
+                self.s[i - 1] + u * len,
+                (q - (a + seg * u)).dot(&n_plan),
+            )
+        };
         let lean = self.lean_rad(s_m);
         let (sl, cl) = lean.sin_cos();
         let dz = p_world.z - self.spec.z_ref_m;
@@ -296,9 +338,9 @@ impl Default for ContactSpec {
     fn default() -> Self {
         ContactSpec {
             normal_stiffness_n_per_m: 2000.0,
-            smoothing_m: 2.0e-5,
+            smoothing_m: 5.0e-5,
             friction_coefficient: 0.3,
-            slip_speed_m_per_s: 1.0e-3,
+            slip_speed_m_per_s: 2.0e-3,
         }
     }
 }
@@ -1202,7 +1244,7 @@ mod tests {
         // Outside the surface: no force.
         let far = SurfacePoint {
             s_m: 0.0,
-            signed_distance_m: 1e-3,
+            signed_distance_m: 3e-3,
             normal_world: Vector3::z(),
         };
         assert!(contact_force(&contact, &far, &Vector3::x()).normal_n < 1e-12);
