@@ -29,7 +29,7 @@ pub enum Command {
     Predict(PredictArgs),
     /// Mean squared error of an adapted ensemble on a recording, per wrench component.
     Eval(EvalArgs),
-    /// The paper's single-HSA study on the embedded simulator: train, damage, adapt, report.
+    /// The paper's studies on the embedded simulator: single HSAs, the 6-DoF wrist, tracing.
     Demo(DemoArgs),
     /// Turn a ROS 2 bag (MCAP) into a dataset file: decode, time-align, resample.
     Import(ImportArgs),
@@ -37,6 +37,9 @@ pub enum Command {
     Export(ExportArgs),
     /// Run a live ROS 2 node: poses in, adapted wrench estimates out, adaptation on request.
     Ros2(Ros2Args),
+    /// LEAP on a multi-HSA mechanism (the 6-DoF wrist): adapt, predict, eval with a mechanism file.
+    #[command(subcommand)]
+    Wrist(crate::cmd::wrist::WristCommand),
 }
 
 #[derive(Debug, Args)]
@@ -300,8 +303,24 @@ pub struct EvalArgs {
     pub json: Option<PathBuf>,
 }
 
+/// Which part of the demo runs (the LEAP model is trained once for all of them).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum DemoPart {
+    /// The single-HSA study, the wrist study and the tracing task.
+    All,
+    /// The single-HSA study (cuts, repairs, sequences, baselines).
+    Single,
+    /// The 6-DoF wrist: five-configuration study, payload adaptation, range of motion.
+    Wrist,
+    /// The tracing task with the wrist.
+    Tracing,
+}
+
 #[derive(Debug, Args)]
 pub struct DemoArgs {
+    /// Which part to run.
+    #[arg(value_enum, default_value_t = DemoPart::All)]
+    pub part: DemoPart,
     /// Report folder.
     #[arg(long, default_value = "leap-report")]
     pub out: PathBuf,

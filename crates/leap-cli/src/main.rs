@@ -57,6 +57,7 @@ fn run(args: cli::Cli) -> anyhow::Result<()> {
         Command::Import(a) => cmd::bag::import(a),
         Command::Export(a) => cmd::bag::export(a),
         Command::Ros2(a) => cmd::ros2::run(a),
+        Command::Wrist(c) => cmd::wrist::run(c),
     }
 }
 

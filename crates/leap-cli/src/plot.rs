@@ -258,6 +258,103 @@ pub fn improvement_grid(
     })
 }
 
+/// A labelled matrix of non-negative values as a heatmap (white = 0, dark blue = the
+/// largest value), each cell with its value printed: the wrist study's error matrix
+/// (rows: configuration adapted on, columns: configuration evaluated on).
+pub fn value_heatmap(
+    path: &Path,
+    title: &str,
+    row_labels: &[String],
+    col_labels: &[String],
+    cells: &[Vec<f64>],
+    footer: &str,
+) -> Result<()> {
+    let rows = cells.len();
+    let cols = cells.iter().map(|r| r.len()).max().unwrap_or(0);
+    let cell = 90i32;
+    let left = 190i32;
+    let top = 90i32;
+    let w = (left + cell * cols as i32 + 30) as u32;
+    let h = (top + cell * rows as i32 + 70) as u32;
+    let vmax = cells
+        .iter()
+        .flatten()
+        .cloned()
+        .filter(|v| v.is_finite())
+        .fold(0.0, f64::max)
+        .max(1e-12);
+    atomic_png(path, (w.max(500), h), |root| {
+        let title_style = TextStyle::from((FAMILY, 18).into_font()).color(&BLACK);
+        root.draw(&Text::new(title.to_string(), (10, 12), title_style))
+            .map_err(err)?;
+        let label = TextStyle::from((FAMILY, 13).into_font()).color(&BLACK);
+        for (c, name) in col_labels.iter().enumerate().take(cols) {
+            root.draw(&Text::new(
+                name.clone(),
+                (left + c as i32 * cell + 4, top - 22),
+                label.clone(),
+            ))
+            .map_err(err)?;
+        }
+        for (r, row) in cells.iter().enumerate() {
+            let y = top + r as i32 * cell;
+            let name = row_labels.get(r).cloned().unwrap_or_default();
+            root.draw(&Text::new(name, (10, y + cell / 2 - 8), label.clone()))
+                .map_err(err)?;
+            for (c, v) in row.iter().enumerate() {
+                let x = left + c as i32 * cell;
+                let t = if v.is_finite() {
+                    (v / vmax).clamp(0.0, 1.0)
+                } else {
+                    0.0
+                };
+                let color = RGBColor(
+                    (255.0 * (1.0 - t) + 8.0 * t) as u8,
+                    (255.0 * (1.0 - t) + 48.0 * t) as u8,
+                    (255.0 * (1.0 - t) + 107.0 * t) as u8,
+                );
+                root.draw(&Rectangle::new(
+                    [(x + 2, y + 2), (x + cell - 2, y + cell - 2)],
+                    color.filled(),
+                ))
+                .map_err(err)?;
+                if r == c {
+                    root.draw(&Rectangle::new(
+                        [(x + 2, y + 2), (x + cell - 2, y + cell - 2)],
+                        ShapeStyle::from(&RGBColor(215, 48, 39)).stroke_width(3),
+                    ))
+                    .map_err(err)?;
+                }
+                let ink = if t > 0.55 { WHITE } else { BLACK };
+                let text = if v.is_finite() {
+                    format!("{v:.3}")
+                } else {
+                    "n/a".into()
+                };
+                root.draw(&Text::new(
+                    text,
+                    (x + cell / 2 - 20, y + cell / 2 - 8),
+                    TextStyle::from((FAMILY, 14).into_font()).color(&ink),
+                ))
+                .map_err(err)?;
+            }
+        }
+        root.draw(&Text::new(
+            footer.to_string(),
+            (10, top + rows as i32 * cell + 14),
+            label.clone(),
+        ))
+        .map_err(err)?;
+        root.draw(&Text::new(
+            "rows: adapted on; columns: evaluated on; red frame: diagonal (adapted)".to_string(),
+            (10, top + rows as i32 * cell + 36),
+            label,
+        ))
+        .map_err(err)?;
+        Ok(())
+    })
+}
+
 /// Colours used consistently across plots.
 pub mod colors {
     use plotters::style::RGBColor;

@@ -191,7 +191,7 @@ mod tests {
         );
         let g = Vector3::new(0.0, 0.0, -10.0);
         let r = reference();
-        let w = gravity_wrench_on_base(&[r.payload.clone()], &t, &g);
+        let w = gravity_wrench_on_base(std::slice::from_ref(&r.payload), &t, &g);
         // f = (0, 0, -2); tau = p x f = (-0.01, 0, 0.13) x (0, 0, -2) = (0*-2 - 0.13*0,
         //   0.13*0 - (-0.01)(-2), 0) = (0, -0.02, 0).
         let expect = [0.0, 0.0, -2.0, 0.0, -0.02, 0.0];

@@ -8,4 +8,5 @@ pub mod predict;
 pub mod ros2;
 pub mod sim;
 pub mod train;
+pub mod wrist;
 pub mod wrist_sim;

@@ -17,6 +17,8 @@ mod plots;
 mod protocol;
 pub mod report;
 mod table;
+pub mod tracing;
+pub mod wrist;
 
 use std::collections::BTreeMap;
 use std::time::Instant;
@@ -201,6 +203,12 @@ pub fn run(args: DemoArgs) -> Result<()> {
         summary.epochs_run, summary.best_epoch, summary.samples_per_s
     );
 
+    // The wrist and tracing parts share this model; `leap demo wrist|tracing` stops after them.
+    let parts = wrist::run_parts(&args, &model, &progress)?;
+    if args.part != crate::cli::DemoPart::All && args.part != crate::cli::DemoPart::Single {
+        return wrist::write_parts_report(&args, json!({"summary": summary}), parts, t_all);
+    }
+
     // Baseline trained once: an MLP without latent input on the intact campaign data.
     let t = Instant::now();
     let intact_mlp = if settings.train_mlp_baseline {
@@ -248,8 +256,10 @@ pub fn run(args: DemoArgs) -> Result<()> {
     });
     let report = protocol::build_report(&outcome, &settings, training, timings.clone(), plots);
     let path = args.out.join("report.json");
-    io::write_json(&path, &report)?;
+    let merged = wrist::merge(&report, parts)?;
+    io::write_json(&path, &merged)?;
     table::print(&report, &settings);
+    wrist::print_summary(&merged);
     println!("\nreport: {} (plots beside it)", path.display());
     println!(
         "wall time: {:.1} s (campaign {:.1} s, training {:.1} s, baseline training {:.1} s, protocol {:.1} s)",

@@ -1,0 +1,246 @@
+//! `leap wrist adapt|eval|predict` end to end on tiny files: a model trained on two short
+//! single-HSA recordings, wrist recordings from `leap sim wrist-record`, F/T and payload
+//! references, and the bad inputs (zero payload mass, no orientation change, a wrist
+//! file that does not match the mechanism) as clear errors that write nothing.
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+use serde_json::Value;
+
+fn leap(args: &[&str], cwd: &Path) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_leap"))
+        .args(args)
+        .current_dir(cwd)
+        .output()
+        .expect("the leap binary runs")
+}
+
+fn ok(args: &[&str], cwd: &Path) -> String {
+    let o = leap(args, cwd);
+    let stdout = String::from_utf8_lossy(&o.stdout).to_string();
+    assert!(
+        o.status.success(),
+        "leap {args:?} failed\nstdout:\n{stdout}\nstderr:\n{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    stdout
+}
+
+fn fails(args: &[&str], cwd: &Path) -> String {
+    let o = leap(args, cwd);
+    let stderr = String::from_utf8_lossy(&o.stderr).to_string();
+    assert!(!o.status.success(), "leap {args:?} should have failed");
+    assert!(
+        !stderr.contains("panicked"),
+        "leap {args:?} panicked:\n{stderr}"
+    );
+    stderr
+}
+
+fn json(path: &Path) -> Value {
+    serde_json::from_slice(&std::fs::read(path).unwrap()).unwrap()
+}
+
+#[test]
+fn wrist_adapt_eval_predict_from_ft_and_payload_references() {
+    let d = tempfile::tempdir().unwrap();
+    let p = d.path();
+    std::fs::create_dir(p.join("train")).unwrap();
+    for (damage, seed, out) in [("", "1", "train/a.csv"), ("VC A1", "2", "train/b.csv")] {
+        ok(
+            &[
+                "sim",
+                "record",
+                "--damage",
+                damage,
+                "--specimen-seed",
+                seed,
+                "--seconds",
+                "4",
+            ]
+            .into_iter()
+            .chain(["--seed", seed, "--out", out])
+            .collect::<Vec<_>>(),
+            p,
+        );
+    }
+    ok(
+        &[
+            "train", "--data", "train", "--out", "model", "--epochs", "2",
+        ]
+        .into_iter()
+        .chain(["--ensemble-samples", "300", "--seed", "1"])
+        .collect::<Vec<_>>(),
+        p,
+    );
+    for (secs, seed, out) in [("3", "5", "window.csv"), ("2", "6", "test.csv")] {
+        ok(
+            &[
+                "sim",
+                "wrist-record",
+                "--damage",
+                "1: VC A1",
+                "--seconds",
+                secs,
+            ]
+            .into_iter()
+            .chain(["--seed", seed, "--out", out])
+            .collect::<Vec<_>>(),
+            p,
+        );
+    }
+    // F/T reference.
+    let s = ok(
+        &[
+            "wrist",
+            "adapt",
+            "--model",
+            "model",
+            "--window",
+            "window.csv",
+            "--out",
+            "w.json",
+        ]
+        .into_iter()
+        .chain(["--report", "adapt.json"])
+        .collect::<Vec<_>>(),
+        p,
+    );
+    assert!(
+        s.contains("adapted 6 HSAs x 30 members on 300 samples"),
+        "{s}"
+    );
+    // 300 samples for 180 weights per component: the ridge fallback, stated.
+    assert!(s.contains("ridge"), "{s}");
+    let w = json(&p.join("w.json"));
+    assert_eq!(w["actuators"].as_array().unwrap().len(), 6);
+    let r = json(&p.join("adapt.json"));
+    assert_eq!(r["samples"], 300);
+    assert!(r["ridge_lambda"].is_array());
+
+    ok(
+        &[
+            "wrist",
+            "eval",
+            "--model",
+            "model",
+            "--weights",
+            "w.json",
+            "--data",
+            "test.csv",
+        ]
+        .into_iter()
+        .chain(["--json", "eval.json"])
+        .collect::<Vec<_>>(),
+        p,
+    );
+    let e = json(&p.join("eval.json"));
+    assert_eq!(e["samples"], 200);
+    let ef = e["mean_force_error_n"].as_f64().unwrap();
+    assert!(ef.is_finite() && ef > 0.0, "{e}");
+    // The unadapted weights of the other configuration differ: eval is not a constant.
+    ok(
+        &[
+            "wrist",
+            "predict",
+            "--model",
+            "model",
+            "--weights",
+            "w.json",
+            "--input",
+            "test.csv",
+        ]
+        .into_iter()
+        .chain(["--out", "pred.csv"])
+        .collect::<Vec<_>>(),
+        p,
+    );
+    let pred = std::fs::read_to_string(p.join("pred.csv")).unwrap();
+    let orig = std::fs::read_to_string(p.join("test.csv")).unwrap();
+    assert_eq!(pred.lines().count(), orig.lines().count());
+    assert_eq!(pred.lines().next(), orig.lines().next(), "same header");
+    assert_ne!(pred.lines().nth(5), orig.lines().nth(5), "wrench replaced");
+
+    // Payload reference: two orientations over the window's time span.
+    let payload = |mass: &str, g2: &str| {
+        format!(
+            "[payload]\nmass_kg = {mass}\ncom_in_platform_m = [0.0, 0.0, 0.03]\n\n\
+             [[orientation]]\nfrom_s = 0.0\nto_s = 1.5\ngravity_in_base_mps2 = [0.0, 0.0, -9.81]\n\n\
+             [[orientation]]\nfrom_s = 1.5\nto_s = 10.0\ngravity_in_base_mps2 = {g2}\n"
+        )
+    };
+    std::fs::write(p.join("payload.toml"), payload("0.2", "[0.0, 4.9, -8.5]")).unwrap();
+    let s = ok(
+        &[
+            "wrist",
+            "adapt",
+            "--model",
+            "model",
+            "--window",
+            "window.csv",
+            "--out",
+            "wp.json",
+        ]
+        .into_iter()
+        .chain(["--reference", "payload.toml"])
+        .collect::<Vec<_>>(),
+        p,
+    );
+    assert!(s.contains("against the payload of payload.toml"), "{s}");
+    assert!(p.join("wp.json").exists());
+
+    // Bad inputs: a clear error naming the field, and no output file.
+    std::fs::write(p.join("zero.toml"), payload("0.0", "[0.0, 4.9, -8.5]")).unwrap();
+    let e = fails(
+        &[
+            "wrist",
+            "adapt",
+            "--model",
+            "model",
+            "--window",
+            "window.csv",
+            "--out",
+            "x.json",
+        ]
+        .into_iter()
+        .chain(["--reference", "zero.toml"])
+        .collect::<Vec<_>>(),
+        p,
+    );
+    assert!(e.contains("payload.mass_kg"), "{e}");
+    std::fs::write(p.join("same.toml"), payload("0.2", "[0.0, 0.0, -9.81]")).unwrap();
+    let e = fails(
+        &[
+            "wrist",
+            "adapt",
+            "--model",
+            "model",
+            "--window",
+            "window.csv",
+            "--out",
+            "x.json",
+        ]
+        .into_iter()
+        .chain(["--reference", "same.toml"])
+        .collect::<Vec<_>>(),
+        p,
+    );
+    assert!(e.contains("orientations"), "{e}");
+    // A single-HSA file is not a wrist recording.
+    let e = fails(
+        &[
+            "wrist",
+            "eval",
+            "--model",
+            "model",
+            "--weights",
+            "w.json",
+            "--data",
+            "train/a.csv",
+        ],
+        p,
+    );
+    assert!(e.contains("train/a.csv"), "{e}");
+    assert!(!p.join("x.json").exists());
+}
