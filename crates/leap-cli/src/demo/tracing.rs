@@ -349,8 +349,30 @@ pub fn adapt_on_wrist(
 ) -> Result<(MultiEnsembleWeights, Value)> {
     let mut upright = wrist.clone();
     upright.gravity_in_base_mps2 = Vector3::new(0.0, 0.0, -STANDARD_GRAVITY_MPS2);
-    let rec = record_wrist(&WristRecordSpec::new(upright, seconds, seed))
-        .context("recording the tracing wrist's adaptation window")?;
+    // Stated fallback: a recording whose statics fail (a hand load the wrist
+    // cannot carry) is re-recorded with the next seed, up to three times, and
+    // the failures are reported with the result, as a lab would redo a take.
+    let mut failures = Vec::new();
+    let mut rec = None;
+    for attempt in 0..3u64 {
+        match record_wrist(&WristRecordSpec::new(
+            upright.clone(),
+            seconds,
+            seed + attempt,
+        )) {
+            Ok(r) => {
+                rec = Some(r);
+                break;
+            }
+            Err(e) => failures.push(format!("seed {}: {e}", seed + attempt)),
+        }
+    }
+    let Some(rec) = rec else {
+        anyhow::bail!(
+            "recording the tracing wrist's adaptation window failed three times: {}",
+            failures.join("; ")
+        );
+    };
     let m = &wrist.mechanism;
     let inputs = rec.actuator_inputs_measured(m);
     let n = rec.len();
@@ -385,6 +407,7 @@ pub fn adapt_on_wrist(
         .context("adapting six-actuator LEAP on the tracing wrist")?;
     let info = json!({
         "samples": n,
+        "failed_recordings": failures,
         "condition_number": a.condition_number,
         "residual_rms": a.residual_rms,
         "ridge_lambda": a.ridge_lambda,
