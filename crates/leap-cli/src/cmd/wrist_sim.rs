@@ -244,7 +244,7 @@ pub fn record(args: WristRecordArgs) -> Result<()> {
             .with_context(|| format!("writing {}", truth.display()))?;
     }
     println!(
-        "recorded {:.1} s of the wrist \"{}\" ({}) -> {} ({} rows; {:.1} s to simulate, {:.2} Newton iterations per sample, {} samples with a reduced hand load)",
+        "recorded {:.1} s of the wrist \"{}\" ({}) -> {} ({} rows; {:.1} s to simulate, {:.2} Newton iterations per sample, {} samples with a reduced hand load, {} with servos held)",
         args.seconds,
         rec.mechanism_name,
         summary.join("; "),
@@ -252,7 +252,8 @@ pub fn record(args: WristRecordArgs) -> Result<()> {
         rec.len(),
         elapsed,
         rec.newton_iterations as f64 / rec.len().max(1) as f64,
-        rec.load_reductions
+        rec.load_reductions,
+        rec.servo_holds
     );
     Ok(())
 }

@@ -2,7 +2,8 @@
 //!
 //! * Teleoperation ([`TeleopConfig`]): like the paper's SpaceMouse sessions,
 //!   a commanded platform pose glides (smoothstep) between random targets
-//!   inside a fraction of the rigid range of motion, holding at each; rigid
+//!   inside a fraction of the range of motion (the smaller of the rigid one
+//!   and the paper's measured table), holding at each; rigid
 //!   IK turns it into servo commands and each servo follows at most at its
 //!   speed limit (180 deg in 0.2 s for the paper's Feetech servos).
 //! * Hand loads ([`HandLoadConfig`]): a person pushing, pulling and twisting
@@ -32,6 +33,10 @@ pub struct TeleopConfig {
     pub move_s: (f64, f64),
     /// Hold at a target [s], drawn uniformly.
     pub hold_s: (f64, f64),
+    /// Strokes the targets stay within as well as the rigid ones (x, y, z
+    /// [m], roll, pitch, yaw [rad]): by default the paper's measured range
+    /// of motion, which is what its operators could reach.
+    pub stroke_limit: [f64; 6],
 }
 
 impl Default for TeleopConfig {
@@ -40,6 +45,7 @@ impl Default for TeleopConfig {
             range_fraction: 0.7,
             move_s: (0.3, 1.5),
             hold_s: (0.2, 1.5),
+            stroke_limit: RangeOfMotion::paper().as_array(),
         }
     }
 }
@@ -139,7 +145,8 @@ pub struct TeleopPath {
 }
 
 impl TeleopPath {
-    /// Targets drawn inside `range_fraction` of the rigid stroke, each
+    /// Targets drawn inside `range_fraction` of the rigid stroke (and of
+    /// `stroke_limit`), each
     /// reachable by rigid IK (rejection sampling; after 50 misses the target
     /// shrinks towards rest).
     pub fn new(
@@ -151,7 +158,9 @@ impl TeleopPath {
     ) -> TeleopPath {
         let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x7E1E_0B);
         let rest = m.rest_platform_pose();
-        let half = rom.as_array().map(|s| 0.5 * s * cfg.range_fraction);
+        let rigid = rom.as_array();
+        let half: [f64; 6] =
+            std::array::from_fn(|k| 0.5 * rigid[k].min(cfg.stroke_limit[k]) * cfg.range_fraction);
         let mut legs = Vec::new();
         let mut t = uniform(&mut rng, cfg.hold_s);
         while t < seconds {

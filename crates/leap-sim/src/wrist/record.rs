@@ -11,7 +11,9 @@
 //! outside an HSA's range), the hand is taken to yield: the load is halved,
 //! up to three times, then removed, and the recording
 //! keeps the load actually applied (in its truth channels) and counts it. If
-//! even the unloaded wrist fails, the recording is an error.
+//! even the unloaded wrist fails, the servos hold their previous angles for
+//! that sample (counted in `servo_holds`); if that fails too, the recording
+//! is an error.
 
 use leap_mechanism::Mechanism;
 use nalgebra::{Isometry3, Matrix6, Vector3};
@@ -89,6 +91,9 @@ pub struct WristRecording {
     pub damage_vectors: Vec<Vec<bool>>,
     /// Samples where the hand load had to be reduced for the statics to converge.
     pub load_reductions: usize,
+    /// Samples where the servos had to hold their previous angles because
+    /// even the unloaded wrist had no equilibrium at the new ones.
+    pub servo_holds: usize,
     /// Newton iterations over the recording.
     pub newton_iterations: usize,
 }
@@ -218,9 +223,11 @@ pub fn record_wrist_with_progress(
             .collect(),
         damage_vectors: spec.wrist.hsas.iter().map(|h| h.damage_vector()).collect(),
         load_reductions: 0,
+        servo_holds: 0,
         newton_iterations: 0,
     };
     let mut servo = vec![0.0; n_act];
+    let mut last_servo: Option<Vec<f64>> = None;
     let mut pose: Option<Isometry3<f64>> = None;
     let mut jac: Option<Matrix6<f64>> = None;
     for k in 0..n {
@@ -239,6 +246,7 @@ pub fn record_wrist_with_progress(
         let mut scale = 1.0;
         let mut attempt = 0;
         let mut warm = pose;
+        let mut held = false;
         let eq = loop {
             let applied = load.map(|w| w * scale);
             let ext = move |_: &Isometry3<f64>| applied;
@@ -252,9 +260,25 @@ pub fn record_wrist_with_progress(
                     }
                     attempt += 1;
                     if attempt > 4 {
-                        return Err(SimError::Statics {
-                            message: format!("recording sample {k} (t = {t:.2} s): {e}"),
-                        });
+                        // Even unloaded the new servo angles have no
+                        // equilibrium from here: the servos hold their last
+                        // angles for this sample (once), else it is an error.
+                        match (&last_servo, held) {
+                            (Some(prev), false) => {
+                                servo.clone_from(prev);
+                                held = true;
+                                warm = pose;
+                                attempt = 0;
+                                scale = 1.0;
+                                rec.servo_holds += 1;
+                                continue;
+                            }
+                            _ => {
+                                return Err(SimError::Statics {
+                                    message: format!("recording sample {k} (t = {t:.2} s): {e}"),
+                                })
+                            }
+                        }
                     }
                     scale = if attempt == 4 { 0.0 } else { scale * 0.5 };
                 }
@@ -274,6 +298,7 @@ pub fn record_wrist_with_progress(
             .push(sensors.measure_wrench(&eq.base_wrench));
         rec.t_base_platform_true.push(truth_pose);
         rec.servo_true_rad.push(servo.clone());
+        last_servo = Some(servo.clone());
         rec.servo_command_rad.push(command);
         rec.base_wrench_true.push(eq.base_wrench);
         rec.external_wrench_true.push(load.map(|w| w * scale));
