@@ -2,6 +2,9 @@
 //! statics' balance (a physics bound that fails if a frame or sign is
 //! wrong), non-convergence reported, recordings deterministic and balanced.
 
+// Six actuators, six wrench components: index loops read clearest.
+#![allow(clippy::needless_range_loop)]
+
 use leap_hsa::{DamageState, HsaModel, HsaSpec, Specimen};
 use leap_mechanism::{apply_increment, transport_wrench, Mechanism};
 use leap_sim::wrist::{

@@ -156,7 +156,7 @@ impl TeleopPath {
         seconds: f64,
         seed: u64,
     ) -> TeleopPath {
-        let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x7E1E_0B);
+        let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x007E_1E0B);
         let rest = m.rest_platform_pose();
         let rigid = rom.as_array();
         let half: [f64; 6] =
@@ -282,7 +282,7 @@ pub struct ArmTilt {
 
 impl ArmTilt {
     pub fn new(max_tilt_rad: f64, gravity_mps2: f64, seconds: f64, seed: u64) -> ArmTilt {
-        let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0xA7_3711);
+        let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x00A7_3711);
         let mut legs = Vec::new();
         if max_tilt_rad > 0.0 {
             let mut t = uniform(&mut rng, (0.5, 2.0));

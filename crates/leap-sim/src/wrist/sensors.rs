@@ -119,7 +119,7 @@ impl WristSensors {
             cfg: cfg.clone(),
             camera_rng: ChaCha8Rng::seed_from_u64(seed ^ 0x0CA3_E7A0),
             servo_history: Vec::new(),
-            ft: SensorState::new(&cfg.force_torque, dt_s, seed ^ 0x0F7_5E45),
+            ft: SensorState::new(&cfg.force_torque, dt_s, seed ^ 0x00F7_5E45),
         }
     }
 

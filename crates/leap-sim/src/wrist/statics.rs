@@ -164,8 +164,9 @@ impl WristModel {
             });
         }
         if let Some(p) = &spec.payload {
-            if !(p.mass_kg.is_finite() && p.mass_kg >= 0.0)
-                || !p.com_in_platform_m.iter().all(|v| v.is_finite())
+            if !(p.mass_kg.is_finite()
+                && p.mass_kg >= 0.0
+                && p.com_in_platform_m.iter().all(|v| v.is_finite()))
             {
                 return Err(SimError::InvalidSpec {
                     what: "payload".into(),
