@@ -50,7 +50,7 @@ fn the_true_single_damage_ranks_first_and_the_posterior_is_proper() {
             extra: None,
             wrenches: &rec.wrenches,
         };
-        let dg = diagnose(&m, &window, &cfg).unwrap();
+        let dg = diagnose(m, &window, &cfg).unwrap();
         let top = &dg.ranking[0];
         assert_eq!(
             top.coordinates,
@@ -89,7 +89,7 @@ fn short_or_non_finite_windows_are_refused_with_a_reason() {
         extra: None,
         wrenches: &rec.wrenches,
     };
-    let e = diagnose(&m, &w, &DiagnoseConfig::default()).unwrap_err();
+    let e = diagnose(m, &w, &DiagnoseConfig::default()).unwrap_err();
     assert!(e.to_string().contains("at least 20"), "{e}");
     let mut rec = p.recording("x", vec![false; 6], 100, 5);
     rec.wrenches[7][3] = f64::NAN;
@@ -98,6 +98,6 @@ fn short_or_non_finite_windows_are_refused_with_a_reason() {
         extra: None,
         wrenches: &rec.wrenches,
     };
-    let e = diagnose(&m, &w, &DiagnoseConfig::default()).unwrap_err();
+    let e = diagnose(m, &w, &DiagnoseConfig::default()).unwrap_err();
     assert!(e.to_string().contains("sample 7"), "{e}");
 }

@@ -185,12 +185,18 @@ fn vc(strut: leap_hsa::Strut, level: u8) -> DamageCoordinate {
     }
 }
 
+/// Handedness of every HSA of the campaign: the paper's HSA design section says
+/// all its HSAs are counter-clockwise (its wrist appendix says clockwise). A
+/// model trained on this campaign knows only HSAs of this handedness, so a
+/// mechanism it serves must use it too.
+pub const CAMPAIGN_HANDEDNESS: Handedness = Handedness::CounterClockwise;
+
 fn spec_of(specimen: Specimen, damage: DamageState, repairs: Vec<DamageCoordinate>) -> HsaSpec {
     HsaSpec {
         specimen,
         damage,
         repairs,
-        handedness: Handedness::CounterClockwise,
+        handedness: CAMPAIGN_HANDEDNESS,
     }
 }
 

@@ -11,6 +11,11 @@
 //!   memory) and [`evaluate_wrenches`] (quasi-static, for `leap sim wrench`).
 //! * [`campaign`]: the paper's training campaign, [`run_campaign`] to a folder
 //!   with a manifest, [`campaign_segments`] in memory.
+//! * [`wrist`]: the paper's 6-DoF soft wrist: six twin HSAs on a mechanism
+//!   file, the platform's statics, camera / servo / F/T sensors, recordings.
+//! * [`tracing`]: the paper's tracing task: a contour, stylus contact with
+//!   friction, and the arm's force-steered controller driven by an estimated
+//!   wrench.
 
 pub mod campaign;
 pub mod error;
@@ -18,10 +23,12 @@ pub mod motion;
 pub mod record;
 pub mod resample;
 pub mod sensors;
+pub mod tracing;
+pub mod wrist;
 
 pub use campaign::{
     campaign_plan, campaign_segments, campaign_segments_with_progress, run_campaign, CampaignItem,
-    CampaignManifest, CampaignPlan, Condition, ManifestItem, Role,
+    CampaignManifest, CampaignPlan, Condition, ManifestItem, Role, CAMPAIGN_HANDEDNESS,
 };
 pub use error::SimError;
 /// Long simulations report through the method's progress hook, so one adaptor

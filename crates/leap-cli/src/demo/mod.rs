@@ -18,6 +18,8 @@ mod plots;
 mod protocol;
 pub mod report;
 mod table;
+pub mod tracing;
+pub mod wrist;
 
 use std::collections::BTreeMap;
 use std::time::Instant;
@@ -206,6 +208,12 @@ pub fn run(args: DemoArgs) -> Result<()> {
         summary.epochs_run, summary.best_epoch, summary.samples_per_s
     );
 
+    // The wrist and tracing parts share this model; `leap demo wrist|tracing` stops after them.
+    let parts = wrist::run_parts(&args, &model, &progress)?;
+    if args.part != crate::cli::DemoPart::All && args.part != crate::cli::DemoPart::Single {
+        return wrist::write_parts_report(&args, json!({"summary": summary}), parts, t_all);
+    }
+
     // Baseline trained once: an MLP without latent input on the intact campaign data.
     let t = Instant::now();
     let intact_mlp = if settings.train_mlp_baseline {
@@ -264,11 +272,16 @@ pub fn run(args: DemoArgs) -> Result<()> {
     });
     let report = protocol::build_report(&outcome, &settings, training, timings.clone(), plots);
     let path = args.out.join("report.json");
-    let mut report_json = serde_json::to_value(&report).context("serialising the report")?;
-    report_json["diagnosis"] = serde_json::to_value(&diag).context("serialising the diagnosis")?;
-    io::write_json(&path, &report_json)?;
+    let mut parts = parts;
+    parts.push((
+        "diagnosis".into(),
+        serde_json::to_value(&diag).context("serialising the diagnosis")?,
+    ));
+    let merged = wrist::merge(&report, parts)?;
+    io::write_json(&path, &merged)?;
     table::print(&report, &settings);
     diagnosis::print(&diag);
+    wrist::print_summary(&merged);
     println!("\nreport: {} (plots beside it)", path.display());
     println!(
         "wall time: {:.1} s (campaign {:.1} s, training {:.1} s, baseline training {:.1} s, protocol {:.1} s)",
