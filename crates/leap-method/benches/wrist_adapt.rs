@@ -7,8 +7,8 @@
 //! Timed: `adapt_multi` with the paper's plain least squares (`blocked_cv_folds = 0`,
 //! what the PyTorch peer does) and with the default blocked cross-validation. Floor =
 //! FLOPs (forward rows x the predictor's matmuls after the shared first layer, plus the
-//! six 6000 x 180 Gram matrices) / the `gemm` kernel's rate on a 4096 x 128 x 128 product
-//! measured in the same run. The PyTorch peer (benches/pytorch/wrist_adapt_peer.py) runs
+//! six 6000 x 180 Gram matrices) / the best f32 matmul rate of the same run (a 2048^3
+//! product; the rate of the step's own 4096 x 128 x 128 shape is printed beside it). The PyTorch peer (benches/pytorch/wrist_adapt_peer.py) runs
 //! the same step on the same machine when `$LEAP_PYTHON` (default `python3`) imports
 //! torch; otherwise the bench says that torch is missing.
 //! Run: `cargo bench -p leap-method --bench wrist_adapt` (`-- --quick`: N = 1500).
@@ -19,48 +19,9 @@ use nalgebra::{Isometry3, Vector3};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use std::process::Command;
-use std::time::Instant;
 
-fn gemm_rate(m: usize, n: usize, k: usize) -> f64 {
-    let a = vec![0.5f32; m * k];
-    let b = vec![0.25f32; k * n];
-    let mut c = vec![0.0f32; m * n];
-    let mut run = || unsafe {
-        gemm::gemm(
-            m,
-            n,
-            k,
-            c.as_mut_ptr(),
-            1,
-            n as isize,
-            false,
-            a.as_ptr(),
-            1,
-            k as isize,
-            b.as_ptr(),
-            1,
-            n as isize,
-            1.0f32,
-            1.0f32,
-            false,
-            false,
-            false,
-            gemm::Parallelism::Rayon(0),
-        );
-    };
-    run();
-    let reps = 40;
-    let t = Instant::now();
-    for _ in 0..reps {
-        run();
-    }
-    2.0 * (m * n * k * reps) as f64 / t.elapsed().as_secs_f64() / 1e9
-}
-
-fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(|a, b| a.total_cmp(b));
-    v[v.len() / 2]
-}
+mod common;
+use common::{best_gemm_rate, gemm_rate, median};
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
@@ -132,7 +93,9 @@ fn main() {
     let fwd_flops =
         rows * 2.0 * (h * h * 2 + h * 6) as f64 + (na * n) as f64 * 2.0 * (f * h) as f64;
     let solve_flops = 6.0 * 2.0 * n as f64 * ((na * k) * (na * k)) as f64;
-    let rate = gemm_rate(4096, h, h);
+    let skinny = gemm_rate(4096, h, h, gemm::Parallelism::Rayon(0));
+    let rate = best_gemm_rate();
+    println!("matmul rate this run: best (2048^3) {rate:.1} GFLOP/s; the step's 4096x{h}x{h} shape {skinny:.1} GFLOP/s");
     let floor_s = (fwd_flops + solve_flops) / (rate * 1e9);
     for (label, folds) in [
         ("plain least squares (the paper's)", 0usize),
