@@ -196,36 +196,40 @@ fn rosbags_written_bag_imports_with_gap_and_nan_reported() {
 
     // The NaN message (index 500, t = 1.389 s) lies between grid points: its neighbours are
     // interpolated over 2 periods, still within the 3-period maximum gap, so no extra split.
-    let seg = &imported.segments[0];
-    assert_eq!(seg.specimen, "rosbags-gen");
-    assert_eq!(seg.damage, "HC B3");
-    assert_eq!(seg.t_s.len(), 471);
-    let servo = seg.servo_rad.as_ref().unwrap();
-    for i in 0..seg.t_s.len() {
-        let t = seg.t_s[i];
-        let k = (t * 100.0).round();
-        assert!((t - k / 100.0).abs() < 1e-9, "off-grid t {t}");
-        let e = top_in_base(t);
-        let p = &seg.poses[i];
-        // world->hsa_top at 360 Hz, composed with the inverse of static world->hsa_base:
-        // slerp between samples 2.8 ms apart is within 1e-6 of the analytic pose.
-        assert!(
-            (p.translation.vector - e.translation.vector).norm() < 2e-6,
-            "pose at {t}"
-        );
-        assert!(p.rotation.angle_to(&e.rotation) < 2e-6, "rotation at {t}");
-        let ew = wrench(t);
-        for c in 0..6 {
+    // leap-data splits a segment at a time jump over 5 median periods, so the two runs come
+    // back as two segments of the same specimen and damage.
+    let lens: Vec<usize> = imported.segments.iter().map(|s| s.t_s.len()).collect();
+    assert_eq!(lens, vec![200, 271], "segments split at the gap");
+    for seg in &imported.segments {
+        assert_eq!(seg.specimen, "rosbags-gen");
+        assert_eq!(seg.damage, "HC B3");
+        let servo = seg.servo_rad.as_ref().unwrap();
+        for i in 0..seg.t_s.len() {
+            let t = seg.t_s[i];
+            let k = (t * 100.0).round();
+            assert!((t - k / 100.0).abs() < 1e-9, "off-grid t {t}");
+            let e = top_in_base(t);
+            let p = &seg.poses[i];
+            // world->hsa_top at 360 Hz, composed with the inverse of static world->hsa_base:
+            // slerp between samples 2.8 ms apart is within 1e-6 of the analytic pose.
             assert!(
-                (seg.wrenches[i][c] - ew[c]).abs() < 1e-4,
-                "wrench[{c}] at {t}"
+                (p.translation.vector - e.translation.vector).norm() < 2e-6,
+                "pose at {t}"
+            );
+            assert!(p.rotation.angle_to(&e.rotation) < 2e-6, "rotation at {t}");
+            let ew = wrench(t);
+            for c in 0..6 {
+                assert!(
+                    (seg.wrenches[i][c] - ew[c]).abs() < 1e-4,
+                    "wrench[{c}] at {t}"
+                );
+            }
+            // Servo at 50 Hz: linear interpolation of 1.2 sin(0.4 t) errs below 1e-5.
+            assert!(
+                (servo[i] - 1.2 * (0.4 * t).sin()).abs() < 1e-5,
+                "servo at {t}"
             );
         }
-        // Servo at 50 Hz: linear interpolation of 1.2 sin(0.4 t) errs below 1e-5.
-        assert!(
-            (servo[i] - 1.2 * (0.4 * t).sin()).abs() < 1e-5,
-            "servo at {t}"
-        );
     }
 }
 
