@@ -405,6 +405,8 @@ fn strip_timings(v: &mut Value) {
         Value::Object(m) => {
             for k in [
                 "timings",
+                "timings_s",
+                "adapt_s",
                 "adapt_compute_s",
                 "adapt_steps_s",
                 "samples_per_s",

@@ -139,10 +139,17 @@ impl Spread {
 /// 0.975 quantile of Student's t with `df` degrees of freedom: exact for 1 and 2, the
 /// Cornish-Fisher expansion in 1/df beyond (error < 1e-3 from df = 3).
 pub fn t975(df: usize) -> f64 {
+    // Tabulated up to 30 degrees of freedom, where the Cornish-Fisher series below is
+    // still off in the second decimal; beyond, the series is good to 1e-4.
+    const TABLE: [f64; 30] = [
+        12.706_205, 4.302_653, 3.182_446, 2.776_445, 2.570_582, 2.446_912, 2.364_624, 2.306_004,
+        2.262_157, 2.228_139, 2.200_985, 2.178_813, 2.160_369, 2.144_787, 2.131_450, 2.119_905,
+        2.109_816, 2.100_922, 2.093_024, 2.085_963, 2.079_614, 2.073_873, 2.068_658, 2.063_899,
+        2.059_539, 2.055_529, 2.051_831, 2.048_407, 2.045_230, 2.042_272,
+    ];
     match df {
         0 => f64::NAN,
-        1 => 12.706_204_736,
-        2 => 4.302_652_73,
+        1..=30 => TABLE[df - 1],
         _ => {
             let z: f64 = 1.959_963_985;
             let d = df as f64;
