@@ -74,7 +74,9 @@ def trained(cli: Cli) -> Path:
         cli.ok("sim", "record", "--damage", damage, "--specimen-seed", seed, "--seconds", "4", "--seed", seed, "--out", out)
     cli.ok("train", "--data", "train", "--out", "model", "--epochs", "2", "--hidden", "32",
            "--ensemble-k", "8", "--ensemble-samples", "200", "--seed", "5")
-    cli.ok("sim", "record", "--damage", "VC C3", "--specimen-seed", "9", "--seconds", "4", "--seed", "11", "--out", "window.csv")
+    cli.ok("sim", "record", "--damage", "VC C3", "--specimen-seed", "9", "--seconds", "30", "--seed", "11", "--out", "window.csv")
     cli.ok("sim", "record", "--damage", "VC C3", "--specimen-seed", "9", "--seconds", "3", "--seed", "12", "--out", "test.csv")
-    cli.ok("adapt", "--model", "model", "--window", "window.csv", "--out", "w.json")
+    # --force: this tiny model's training spread makes the guard refuse any window; the
+    # bindings are under test here, not the guard (crates/leap-method/tests/trust.rs is).
+    cli.ok("adapt", "--model", "model", "--window", "window.csv", "--out", "w.json", "--force")
     return d
