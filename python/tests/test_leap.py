@@ -71,29 +71,62 @@ def test_predict_equals_leap_predict(cli, trained):
     np.testing.assert_allclose(model.predict(poses[:3].tolist(), weights), want[:3], **F32)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="known gap: Model.adapt runs the library's unguarded `adapt`, while `leap adapt` now "
-    "runs the guarded adaptation (verdict, held-out check against the weights in use); the "
-    "binding must call `adapt_guarded` to match the CLI again",
-)
-def test_adapt_equals_leap_adapt(trained, tmp_path):
+def test_adapt_equals_leap_adapt(cli, trained, tmp_path):
+    """The guarded adaptation, as `leap adapt --force` in the fixture: same weights,
+    same verdict, same file; and the posterior's std equals `leap predict`'s columns."""
     model = leap.Model.load(trained / "model")
     _, poses, wrenches = segment_arrays(trained / "window.csv")
-    w = model.adapt(poses, wrenches)
+    w = model.adapt(poses, wrenches, force=True)
     cli_w = json.loads((trained / "w.json").read_text())
     np.testing.assert_allclose(w.weights, np.array(cli_w["weights"]), rtol=1e-4, atol=1e-6)
+    assert w.verdict == cli_w["verdict"] and w.has_posterior
     rep = w.report
-    assert rep["samples"] == len(poses) and rep["residual_rms"].shape == (6,)
-    assert np.all(np.isfinite(rep["condition_number"]))
+    assert rep["samples"] == len(poses) and rep["verdict"] == cli_w["verdict"]
+    assert rep["forced"] == cli_w["judgement"]["forced"]
+    assert list(rep["accepted"]) == [c["accepted"] for c in cli_w["judgement"]["components"]]
+    assert np.all(np.isfinite(rep["condition_number"])) and rep["ridge_lambda"].shape == (6,)
     # Saved in the CLI's format: the CLI predicts with it as with its own.
     w.save(tmp_path / "py.json")
     saved = json.loads((tmp_path / "py.json").read_text())
     assert set(saved) == set(cli_w) and saved["model_fingerprint"] == cli_w["model_fingerprint"]
     again = leap.Weights.load(tmp_path / "py.json")
-    assert again.report is None
+    assert again.report is None and again.verdict == w.verdict
     # serde_json's default float parsing is correct to ~1 ulp, not always bit-exact.
     np.testing.assert_allclose(again.weights, w.weights, rtol=1e-15, atol=0)
+
+    cli.ok("predict", "--model", "model", "--weights", "w.json", "--input", "test.csv", "--out", "pred_std.csv")
+    rows = read_csv_columns(trained / "pred_std.csv")
+    std_cols = ("fx_std_n", "fy_std_n", "fz_std_n", "tx_std_nm", "ty_std_nm", "tz_std_nm")
+    want_std = np.array([[float(r[c]) for c in std_cols] for r in rows])
+    _, test_poses, _ = segment_arrays(trained / "test.csv")
+    mean, std = model.predict(test_poses, leap.Weights.load(trained / "w.json"), return_std=True)
+    np.testing.assert_allclose(mean, model.predict(test_poses, again), **F32)
+    np.testing.assert_allclose(std, want_std, **F32)
+    assert np.all(std > 0)
+
+
+def test_adapt_refuses_what_leap_adapt_refuses(cli, trained, tmp_path):
+    """A window that cannot support new weights raises, as `leap adapt` exits non-zero
+    without writing; `force=True` returns the candidate with the refusal verdict."""
+    model = leap.Model.load(trained / "model")
+    _, poses, wrenches = segment_arrays(trained / "window.csv")
+    with open(trained / "window.csv") as f:
+        head = [next(f) for _ in range(3)]
+    (tmp_path / "two.csv").write_text("".join(head))
+    out = tmp_path / "never.json"
+    msg = cli.fails("adapt", "--model", "model", "--window", str(tmp_path / "two.csv"), "--out", str(out))
+    assert "insufficient_excitation" in msg and not out.exists()
+    with pytest.raises(leap.LeapError, match="verdict insufficient_excitation"):
+        model.adapt(poses[:2], wrenches[:2])
+    forced = model.adapt(poses[:2], wrenches[:2], force=True)
+    assert forced.verdict == "insufficient_excitation" and forced.report["forced"]
+    # With the weights in use given (`--previous`), the same judgement as the CLI's.
+    cli.ok("adapt", "--model", "model", "--window", "window.csv", "--previous", "w.json", "--force",
+           "--out", str(tmp_path / "again.json"))
+    cli_again = json.loads((tmp_path / "again.json").read_text())
+    again = model.adapt(poses, wrenches, previous=leap.Weights.load(trained / "w.json"), force=True)
+    assert again.verdict == cli_again["verdict"]
+    np.testing.assert_allclose(again.weights, np.array(cli_again["weights"]), rtol=1e-4, atol=1e-6)
 
 
 def test_sim_record_equals_leap_sim_record(cli):
