@@ -7,6 +7,7 @@
 
 use crate::adapt::{ensemble_forward, EnsembleBuffers, EnsembleWeights};
 use crate::features::{build_inputs, pose_features, POSE_FEATURES};
+use crate::trust::{component_mean_std, Posterior, TrustedWeights};
 use crate::{LeapError, LeapModel, Pose, Wrench};
 
 /// Batched weighted-ensemble prediction, physical units.
@@ -52,6 +53,11 @@ pub struct AdaptedPredictor {
     x: Vec<f32>,
     members: Vec<f32>,
     buffers: EnsembleBuffers,
+    /// The weights' posterior, when they came from a guarded adaptation: then
+    /// [`AdaptedPredictor::predict_with_std`] gives a standard deviation too.
+    posterior: Option<Posterior>,
+    /// One component's member outputs (f64), reused for the std.
+    member_column: Vec<f64>,
 }
 
 impl AdaptedPredictor {
@@ -68,7 +74,46 @@ impl AdaptedPredictor {
             centroids: ens.centroids.clone(),
             k: ens.k,
             model: m,
+            posterior: None,
+            member_column: vec![0.0; ens.k],
         })
+    }
+
+    /// A predictor that also knows the weights' posterior (weights from
+    /// [`crate::adapt_guarded`]); plain weights give no std.
+    pub fn with_trusted(
+        model: &LeapModel,
+        w: &TrustedWeights,
+    ) -> Result<AdaptedPredictor, LeapError> {
+        let mut p = AdaptedPredictor::new(model, &w.weights)?;
+        p.posterior = w.posterior.clone();
+        Ok(p)
+    }
+
+    /// Whether [`AdaptedPredictor::predict_with_std`] returns a std.
+    pub fn has_std(&self) -> bool {
+        self.posterior.is_some()
+    }
+
+    /// The wrench and, when the weights carry a posterior, its predictive
+    /// standard deviation per component (as [`crate::predict_adapted_with_std`]).
+    pub fn predict_with_std(
+        &mut self,
+        pose: &Pose,
+        extra: Option<f64>,
+    ) -> Result<(Wrench, Option<Wrench>), LeapError> {
+        let mean = self.predict(pose, extra)?;
+        let Some(post) = &self.posterior else {
+            return Ok((mean, None));
+        };
+        let mut std = [0.0f64; 6];
+        for (c, sd) in std.iter_mut().enumerate() {
+            for (i, y) in self.member_column.iter_mut().enumerate() {
+                *y = self.members[i * 6 + c] as f64;
+            }
+            *sd = component_mean_std(&self.member_column, &self.weights, c, &post.components[c]).1;
+        }
+        Ok((mean, Some(std)))
     }
 
     /// The wrench for one pose (and servo angle if the model has one).

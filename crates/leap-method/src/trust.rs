@@ -952,32 +952,44 @@ pub fn std_from_members(
     let mut yv = vec![0.0f64; k];
     for s in 0..n {
         for c in 0..6 {
-            let p = &post.components[c];
-            let (mut m1, mut m2, mut mu) = (0.0, 0.0, 0.0);
-            for i in 0..k {
-                let v = members[(i * n + s) * 6 + c] as f64;
-                yv[i] = v;
-                m1 += v;
-                m2 += v * v;
-                mu += weights[i][c] * v;
+            for (i, y) in yv.iter_mut().enumerate() {
+                *y = members[(i * n + s) * 6 + c] as f64;
             }
-            m1 /= k as f64;
-            let s2 = (m2 / k as f64 - m1 * m1).max(0.0);
-            let h = if p.mean_member_var > 0.0 {
-                (1.0 - p.spread_share) + p.spread_share * s2 / p.mean_member_var
-            } else {
-                1.0
-            };
-            let mut quad = 0.0;
-            for i in 0..k {
-                let row = &p.covariance[i * k..(i + 1) * k];
-                quad += yv[i] * row.iter().zip(&yv).map(|(a, b)| a * b).sum::<f64>();
-            }
-            mean[s][c] = mu;
-            std[s][c] = (p.noise_var * h + quad.max(0.0)).sqrt();
+            (mean[s][c], std[s][c]) = component_mean_std(&yv, weights, c, &post.components[c]);
         }
     }
     (mean, std)
+}
+
+/// Mean and predictive std of component `c` from the K member outputs `yv` at one
+/// sample: `sigma^2 = v_c ((1 - rho_c) + rho_c s^2 / mean s^2) + y^T Sigma_c y`.
+pub(crate) fn component_mean_std(
+    yv: &[f64],
+    weights: &[[f64; 6]],
+    c: usize,
+    p: &ComponentPosterior,
+) -> (f64, f64) {
+    let k = yv.len() as f64;
+    let (mut m1, mut m2, mut mu) = (0.0, 0.0, 0.0);
+    for (v, w) in yv.iter().zip(weights) {
+        m1 += v;
+        m2 += v * v;
+        mu += w[c] * v;
+    }
+    m1 /= k;
+    let s2 = (m2 / k - m1 * m1).max(0.0);
+    let h = if p.mean_member_var > 0.0 {
+        (1.0 - p.spread_share) + p.spread_share * s2 / p.mean_member_var
+    } else {
+        1.0
+    };
+    let kk = yv.len();
+    let mut quad = 0.0;
+    for (i, yi) in yv.iter().enumerate() {
+        let row = &p.covariance[i * kk..(i + 1) * kk];
+        quad += yi * row.iter().zip(yv).map(|(a, b)| a * b).sum::<f64>();
+    }
+    (mu, (p.noise_var * h + quad.max(0.0)).sqrt())
 }
 
 /// Fractions of errors inside 1 and 2 predictive standard deviations, per component.

@@ -340,6 +340,38 @@ fn guarded_adaptation_on_a_trained_model_round_trips_its_file_and_predicts_with_
     assert!(std
         .iter()
         .all(|s| s.iter().all(|v| v.is_finite() && *v > 0.0)));
+    // The live one-sample predictor gives the batched mean and std (the node's path).
+    let mut live = AdaptedPredictor::with_trusted(&model, &back).unwrap();
+    assert!(live.has_std());
+    for (s, pose) in test.poses.iter().enumerate().step_by(37) {
+        let (m1, s1) = live.predict_with_std(pose, None).unwrap();
+        let s1 = s1.expect("weights with a posterior give a std");
+        // One row through the network against a batched GEMM: f32 rounding apart.
+        for c in 0..6 {
+            let (dm, ds) = ((m1[c] - mean[s][c]).abs(), (s1[c] - std[s][c]).abs());
+            assert!(
+                dm <= 1e-5 * (1.0 + mean[s][c].abs()),
+                "{c}: {} vs {}",
+                m1[c],
+                mean[s][c]
+            );
+            assert!(
+                ds <= 1e-5 * (1.0 + std[s][c]),
+                "{c}: {} vs {}",
+                s1[c],
+                std[s][c]
+            );
+        }
+    }
+    let mut no_std = AdaptedPredictor::new(&model, &plain).unwrap();
+    assert!(
+        !no_std.has_std()
+            && no_std
+                .predict_with_std(&test.poses[0], None)
+                .unwrap()
+                .1
+                .is_none()
+    );
     // A second window of the same state against these weights: nothing new to learn,
     // so most components keep them.
     let again = p.recording("s", vec![true, false, true], 1500, 32);

@@ -177,6 +177,12 @@ pub struct ActuatorConfig {
     pub servo: Option<ServoConfig>,
     /// geometry_msgs/msg/WrenchStamped output.
     pub output_topic: String,
+    /// geometry_msgs/msg/WrenchStamped holding the predictive standard deviation
+    /// of each output component (N, N m), published beside every output while the
+    /// weights carry a posterior (from a guarded adaptation). Default:
+    /// `<output_topic>_std`.
+    #[serde(default)]
+    pub std_topic: Option<String>,
     /// frame_id of the output (the base frame the wrench is expressed in).
     pub frame_id: String,
     /// geometry_msgs/msg/WrenchStamped reference (F/T sensor under the base) for adaptation.
@@ -198,6 +204,15 @@ pub struct ActuatorConfig {
     /// for an F/T driver that stamps with its own clock or a known latency.
     #[serde(default)]
     pub reference_clock_offset_s: f64,
+}
+
+impl ActuatorConfig {
+    /// The topic of the output's standard deviation: `std_topic`, else `<output_topic>_std`.
+    pub fn std_topic_name(&self) -> String {
+        self.std_topic
+            .clone()
+            .unwrap_or_else(|| format!("{}_std", self.output_topic))
+    }
 }
 
 fn default_node_name() -> String {
@@ -247,6 +262,9 @@ impl NodeConfig {
                 format!("actuators[{i}].output_topic"),
                 act.output_topic.as_str(),
             ));
+            if let Some(t) = &act.std_topic {
+                out.push((format!("actuators[{i}].std_topic"), t.as_str()));
+            }
             if let Some(r) = &act.reference_topic {
                 out.push((format!("actuators[{i}].reference_topic"), r.as_str()));
             }
@@ -273,6 +291,7 @@ impl NodeConfig {
                 },
                 servo: None,
                 output_topic: "leap/wrench".into(),
+                std_topic: None,
                 frame_id: parent.into(),
                 reference_topic: Some("ft_sensor/wrench".into()),
                 weights: None,

@@ -21,7 +21,10 @@ use crate::window::WindowBuffer;
 use futures::channel::mpsc;
 use futures::stream::{self, Stream, StreamExt};
 use leap_method::adapt::WEIGHTS_FORMAT_VERSION;
-use leap_method::{adapt, AdaptConfig, AdaptedPredictor, EnsembleWeights, LeapModel, Pose, Wrench};
+use leap_method::{
+    adapt_guarded, AdaptedPredictor, EnsembleWeights, GuardConfig, LeapModel, Pose, TrustedWeights,
+    Wrench,
+};
 use ros2_client::dds::rustdds::DomainParticipantBuilder;
 use ros2_client::dds::{Context, ContextOptions, Publisher, Server, ServiceMapping};
 use ros2_client::qos::{Durability, History, QosProfile, WhenFull};
@@ -52,6 +55,8 @@ pub struct NodeSummary {
     pub read_errors: u64,
     pub adaptations_ok: u64,
     pub adaptations_failed: u64,
+    /// Standard-deviation messages published (weights with a posterior only).
+    pub stds_out: u64,
 }
 
 /// Runs the node until SIGINT or SIGTERM. `weights`, when given, replaces the
@@ -96,22 +101,25 @@ fn initial_weights(
     model: &LeapModel,
     act: &ActuatorConfig,
     cli: Option<&Path>,
-) -> Result<EnsembleWeights, NodeError> {
+) -> Result<TrustedWeights, NodeError> {
     match cli.or(act.weights.as_deref()) {
         Some(p) => {
-            let w = EnsembleWeights::load(p)?;
-            w.check_model(model).map_err(|e| NodeError::Config {
-                path: p.to_path_buf(),
-                msg: format!(
-                    "weights for actuator '{}' do not fit the model: {e}",
-                    act.name
-                ),
-            })?;
+            // Plain weights files read too (no verdict, no posterior: then no std).
+            let w = TrustedWeights::load(p)?;
+            w.weights
+                .check_model(model)
+                .map_err(|e| NodeError::Config {
+                    path: p.to_path_buf(),
+                    msg: format!(
+                        "weights for actuator '{}' do not fit the model: {e}",
+                        act.name
+                    ),
+                })?;
             Ok(w)
         }
         None => {
             warn!(actuator = %act.name, "no initial weights given: using the uniform ensemble mean until adapted");
-            uniform_weights(model)
+            Ok(TrustedWeights::plain(uniform_weights(model)?))
         }
     }
 }
@@ -167,12 +175,16 @@ enum Ev {
 /// Result of one actuator's solve in the worker.
 struct Outcome {
     actuator: usize,
-    predictor: Option<AdaptedPredictor>,
+    /// The weights now in use and their predictor (None: the solve failed or the
+    /// window was refused, and the weights in use stay).
+    predictor: Option<(TrustedWeights, AdaptedPredictor)>,
     report: serde_json::Value,
 }
 
 struct Actuator {
     cfg: ActuatorConfig,
+    /// The weights in use: the guarded adaptation judges new weights against them.
+    weights: TrustedWeights,
     predictor: AdaptedPredictor,
     servo_stream: Option<usize>,
     /// Recent servo samples (stamp on the common clock in ns, angle in rad), oldest first.
@@ -238,7 +250,8 @@ pub fn run_model_node(
                 });
         acts.push(Actuator {
             cfg: a.clone(),
-            predictor: AdaptedPredictor::new(&model, &w)?,
+            predictor: AdaptedPredictor::with_trusted(&model, &w)?,
+            weights: w,
             servo_stream,
             servo: VecDeque::with_capacity(SERVO_HISTORY),
             last: None,
@@ -333,6 +346,7 @@ pub fn run_model_node(
     let mut pose_subs = Vec::new();
     let mut ref_subs = Vec::new();
     let mut wrench_pubs: Vec<Publisher<WrenchStamped>> = Vec::new();
+    let mut std_pubs: Vec<Publisher<WrenchStamped>> = Vec::new();
     for (i, a) in acts.iter().enumerate() {
         if let PoseSource::PoseStamped { topic } = &a.cfg.pose {
             let t = topic!(topic, type_names::POSE_STAMPED, &sensor);
@@ -344,6 +358,12 @@ pub fn run_model_node(
         }
         let t = topic!(&a.cfg.output_topic, type_names::WRENCH_STAMPED, &output_qos);
         wrench_pubs.push(publ!(WrenchStamped, t, output_qos.clone()));
+        let t = topic!(
+            &a.cfg.std_topic_name(),
+            type_names::WRENCH_STAMPED,
+            &output_qos
+        );
+        std_pubs.push(publ!(WrenchStamped, t, output_qos.clone()));
     }
     let mut servo_subs = Vec::new();
     for (j, s) in servo_topics.iter().enumerate() {
@@ -480,13 +500,23 @@ pub fn run_model_node(
                 return;
             }
         };
-        match a.predictor.predict(&pose, extra) {
-            Ok(w) if w.iter().all(|v| v.is_finite()) => {
+        match a.predictor.predict_with_std(&pose, extra) {
+            Ok((w, sd)) if w.iter().all(|v| v.is_finite()) => {
+                let header = Header {
+                    stamp,
+                    frame_id: a.cfg.frame_id.clone(),
+                };
+                if let Some(sd) = sd.filter(|sd| sd.iter().all(|v| v.is_finite())) {
+                    let msg = WrenchStamped {
+                        header: header.clone(),
+                        wrench: msgs::Wrench::from_array(sd),
+                    };
+                    if std_pubs[i].publish(msg).is_ok() {
+                        s.stds_out += 1;
+                    }
+                }
                 let msg = WrenchStamped {
-                    header: Header {
-                        stamp,
-                        frame_id: a.cfg.frame_id.clone(),
-                    },
+                    header,
                     wrench: msgs::Wrench::from_array(w),
                 };
                 if let Err(e) = wrench_pubs[i].publish(msg) {
@@ -496,7 +526,7 @@ pub fn run_model_node(
                 }
                 a.last = Some(w);
             }
-            Ok(w) => {
+            Ok((w, _)) => {
                 warn!(actuator = %a.cfg.name, "non-finite prediction {w:?} not published");
                 s.dropped_nonfinite += 1;
             }
@@ -732,17 +762,16 @@ pub fn run_model_node(
                         else {
                             unreachable!()
                         };
-                        let jobs: Vec<(usize, WindowBuffer, PathBuf, String)> = c
+                        let jobs: Vec<AdaptJob> = c
                             .targets
                             .iter()
                             .zip(c.buffers)
-                            .map(|(&i, b)| {
-                                (
-                                    i,
-                                    b,
-                                    acts[i].cfg.weights_out.clone(),
-                                    acts[i].cfg.name.clone(),
-                                )
+                            .map(|(&i, b)| AdaptJob {
+                                actuator: i,
+                                buffer: b,
+                                weights_out: acts[i].cfg.weights_out.clone(),
+                                name: acts[i].cfg.name.clone(),
+                                previous: acts[i].weights.clone(),
                             })
                             .collect();
                         let (m, tx, tol) = (model.clone(), done_tx.clone(), ad.align_tolerance_s);
@@ -751,7 +780,17 @@ pub fn run_model_node(
                             .spawn(move || {
                                 let out = jobs
                                     .into_iter()
-                                    .map(|(i, b, path, name)| solve(&m, i, &name, b, &path, tol))
+                                    .map(|j| {
+                                        solve(
+                                            &m,
+                                            j.actuator,
+                                            &j.name,
+                                            &j.previous,
+                                            j.buffer,
+                                            &j.weights_out,
+                                            tol,
+                                        )
+                                    })
                                     .collect();
                                 let _ = tx.unbounded_send(out);
                             });
@@ -780,7 +819,10 @@ pub fn run_model_node(
                     let mut reports = Vec::new();
                     for o in outcomes {
                         match o.predictor {
-                            Some(p) => acts[o.actuator].predictor = p,
+                            Some((w, p)) => {
+                                acts[o.actuator].predictor = p;
+                                acts[o.actuator].weights = w;
+                            }
                             None => ok = false,
                         }
                         reports.push(o.report);
@@ -863,11 +905,22 @@ fn start_window(
     Ok(())
 }
 
-/// Aligns, adapts, saves the weights atomically and builds the new predictor.
+/// One actuator's window, handed to the adaptation worker.
+struct AdaptJob {
+    actuator: usize,
+    buffer: WindowBuffer,
+    weights_out: PathBuf,
+    name: String,
+    previous: TrustedWeights,
+}
+
+/// Aligns, adapts (guarded against the weights in use), saves the weights
+/// atomically and builds the new predictor.
 fn solve(
     model: &LeapModel,
     actuator: usize,
     name: &str,
+    previous: &TrustedWeights,
     buffer: WindowBuffer,
     weights_out: &Path,
     tolerance: f64,
@@ -906,30 +959,58 @@ fn solve(
         extra: al.extra.as_deref(),
         wrenches: &al.wrenches,
     };
-    let a = match adapt(model, &window, &AdaptConfig::default()) {
-        Ok(a) => a,
+    // Judged against the weights in use on the window alone, as `leap adapt
+    // --previous` does: a refused window or worse new weights keep them.
+    let g = match adapt_guarded(model, &window, &GuardConfig::default(), Some(previous)) {
+        Ok(g) => g,
         Err(e) => return fail(format!("adaptation failed: {e}")),
     };
-    let predictor = match AdaptedPredictor::new(model, &a.weights) {
+    let j = &g.judgement;
+    let mut judged = base.clone();
+    judged["verdict"] = json!(j.verdict.as_str());
+    judged["reasons"] = json!(j.reasons);
+    judged["effective_samples"] = json!(j.window.effective_samples);
+    judged["condition_number"] = json!(j.window.condition_number);
+    judged["components_accepted"] =
+        json!(j.components.iter().map(|c| c.accepted).collect::<Vec<_>>());
+    judged["heldout_mse_new"] = json!(j
+        .components
+        .iter()
+        .map(|c| c.heldout_mse_new)
+        .collect::<Vec<_>>());
+    judged["heldout_mse_previous"] = json!(j
+        .components
+        .iter()
+        .map(|c| c.heldout_mse_previous)
+        .collect::<Vec<_>>());
+    judged["solve_s"] = json!(g.timings.total_s);
+    if j.verdict.is_refusal() {
+        judged["ok"] = json!(false);
+        judged["error"] = json!(format!(
+            "verdict {}: the window cannot support new ensemble weights; the weights in use stay",
+            j.verdict
+        ));
+        return Outcome {
+            actuator,
+            predictor: None,
+            report: judged,
+        };
+    }
+    let predictor = match AdaptedPredictor::with_trusted(model, &g.weights) {
         Ok(p) => p,
         Err(e) => return fail(format!("adapted weights unusable: {e}")),
     };
-    if let Err(e) = a.weights.save(weights_out) {
+    if let Err(e) = g.weights.save(weights_out) {
         return fail(format!(
             "weights not saved ({e}): the previous weights stay in use"
         ));
     }
-    let mut r = base;
+    let mut r = judged;
     r["ok"] = json!(true);
-    r["residual_rms"] = json!(a.residual_rms);
-    r["condition_number"] = json!(a.condition_number);
-    r["ridge_lambda"] = json!(a.ridge_lambda);
-    r["solve_s"] = json!(a.timings.total_s);
     r["weights_path"] = json!(weights_out.display().to_string());
-    r["notes"] = json!(a.notes);
     Outcome {
         actuator,
-        predictor: Some(predictor),
+        predictor: Some((g.weights, predictor)),
         report: r,
     }
 }

@@ -28,6 +28,7 @@ fn actuator(name: &str, base: FixedTransform, dir: &std::path::Path) -> Actuator
         },
         servo: None,
         output_topic: format!("/{name}/wrench"),
+        std_topic: None,
         frame_id: format!("{name}_base"),
         reference_topic: None,
         weights: None,

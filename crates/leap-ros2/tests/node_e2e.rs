@@ -10,7 +10,7 @@
 
 mod common;
 
-use leap_method::{AdaptedPredictor, EnsembleWeights, Pose, Wrench};
+use leap_method::{AdaptedPredictor, EnsembleWeights, Pose, TrustedWeights, Wrench};
 use leap_ros2::frames::parts_from_pose;
 use leap_ros2::msgs::{
     Header, TfMessage, Time, Transform, TransformStamped, TriggerRequest, TriggerResponse,
@@ -138,6 +138,7 @@ weights_out = "{}"
     let t_tf = topic(&node, "/tf", tn::TF_MESSAGE, &sensor);
     let t_ft = topic(&node, "/ft_sensor/wrench", tn::WRENCH_STAMPED, &sensor);
     let t_out = topic(&node, "/leap/wrench", tn::WRENCH_STAMPED, &sensor);
+    let t_std = topic(&node, "/leap/wrench_std", tn::WRENCH_STAMPED, &sensor);
     let t_cmd = topic(&node, "/leap/adapt_command", tn::STRING, &reliable);
     let t_res = topic(&node, "/leap/adaptation_result", tn::STRING, &reliable);
     let pub_tf = node
@@ -154,6 +155,12 @@ weights_out = "{}"
         .unwrap();
     let sub_res = node
         .create_subscription::<String>(&t_res, Some(reliable.clone()))
+        .unwrap();
+    let sub_std = node
+        .create_subscription::<WrenchStamped>(
+            &t_std,
+            Some(QosProfile::subscription_default().history(History::KeepLast { depth: 2000 })),
+        )
         .unwrap();
     let client = node
         .create_client::<TriggerRequest, TriggerResponse>(
@@ -280,14 +287,38 @@ weights_out = "{}"
     let act = &result["actuators"][0];
     assert_eq!(act["actuator"], "hsa0");
     assert!(act["samples"].as_u64().unwrap() >= 150, "{act}");
-    assert_eq!(act["residual_rms"].as_array().unwrap().len(), 6);
+    // The guarded adaptation (as `leap adapt --previous`) judged the window.
+    let verdict = act["verdict"].as_str().unwrap_or_default();
+    assert!(
+        matches!(verdict, "accepted" | "partially_accepted"),
+        "{act}"
+    );
     assert_eq!(act["condition_number"].as_array().unwrap().len(), 6);
+    assert_eq!(act["heldout_mse_previous"].as_array().unwrap().len(), 6);
     let adapted = EnsembleWeights::load(&weights_out).expect("weights file written");
     adapted.check_model(&model).unwrap();
     assert_ne!(adapted.weights, uniform.weights);
+    let trusted = TrustedWeights::load(&weights_out).unwrap();
+    assert_eq!(trusted.verdict.map(|v| v.as_str()), Some(verdict));
+    // No posterior before adaptation: no std was published.
+    let mut stds: BTreeMap<(i32, u32), Wrench> = BTreeMap::new();
+    let drain_std = |stds: &mut BTreeMap<(i32, u32), Wrench>| {
+        while let Ok(Some((m, _))) = sub_std.take() {
+            stds.insert(
+                (m.header.stamp.sec, m.header.stamp.nanosec),
+                m.wrench.to_array(),
+            );
+        }
+    };
+    drain_std(&mut stds);
+    assert!(
+        stds.keys().all(|k| !sent.contains_key(k)),
+        "std published for uniform weights"
+    );
+    stds.clear();
 
-    // Phase 3: predictions now use the adapted weights.
-    let mut after = AdaptedPredictor::new(&model, &adapted).unwrap();
+    // Phase 3: predictions now use the adapted weights, each with its std.
+    let mut after = AdaptedPredictor::with_trusted(&model, &trusted).unwrap();
     sent.clear();
     received.clear();
     for _ in 0..100 {
@@ -300,6 +331,7 @@ weights_out = "{}"
     }
     std::thread::sleep(Duration::from_millis(300));
     drain(&mut received);
+    drain_std(&mut stds);
     let mine: Vec<_> = received
         .iter()
         .filter(|(k, _)| sent.contains_key(k))
@@ -310,8 +342,17 @@ weights_out = "{}"
         mine.len()
     );
     let mut changed = 0;
+    let mut with_std = 0;
     for (k, w) in mine {
-        let expect = after.predict(&sent[k], None).unwrap();
+        let (expect, expect_std) = after.predict_with_std(&sent[k], None).unwrap();
+        if let Some(sd) = stds.get(k) {
+            let e = expect_std.expect("adapted weights carry a posterior");
+            assert!(
+                close(sd, &e) && sd.iter().all(|v| *v > 0.0),
+                "std at stamp {k:?}: node {sd:?} vs leap-method {e:?}"
+            );
+            with_std += 1;
+        }
         assert!(
             close(w, &expect),
             "after adaptation, stamp {k:?}: node {w:?} vs adapted {expect:?}"
@@ -323,6 +364,10 @@ weights_out = "{}"
     assert!(
         changed >= 98,
         "only {changed} predictions changed after adaptation"
+    );
+    assert!(
+        with_std >= 98,
+        "only {with_std} std messages for 100 outputs"
     );
 
     // Phase 3b: the std_srvs/Trigger service, answered when its window ends.

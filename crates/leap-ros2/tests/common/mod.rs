@@ -20,7 +20,13 @@ fn tiny(servo: bool) -> (LeapModel, SyntheticProblem) {
     let mut data = problem.campaign(2, 300, 1);
     if servo {
         for r in &mut data {
-            r.extra = Some(r.poses.iter().map(|p| 3.0 * p.translation.z).collect());
+            // The servo sweep the Cyclone test drives (0.4 sin(0.37 k) rad), so its
+            // adaptation window lies inside the training inputs and the guard judges it.
+            r.extra = Some(
+                (0..r.poses.len())
+                    .map(|k| 0.4 * (k as f64 * 0.37).sin())
+                    .collect(),
+            );
         }
     }
     let model_cfg = ModelConfig {
