@@ -2,50 +2,12 @@
 //! files written by `leap sim record`, bad input (clear error, non-zero exit, no
 //! output file), and `leap demo --quick` (report keys, plots, determinism).
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+mod common;
 
+use std::path::PathBuf;
+
+use common::{fails, json, leap_env, ok};
 use serde_json::Value;
-
-fn leap(args: &[&str], cwd: &Path) -> Output {
-    leap_env(args, cwd, &[])
-}
-
-fn leap_env(args: &[&str], cwd: &Path, env: &[(&str, &str)]) -> Output {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_leap"));
-    c.args(args).current_dir(cwd);
-    for (k, v) in env {
-        c.env(k, v);
-    }
-    c.output().expect("the leap binary runs")
-}
-
-fn ok(args: &[&str], cwd: &Path) -> String {
-    let o = leap(args, cwd);
-    let stdout = String::from_utf8_lossy(&o.stdout).to_string();
-    assert!(
-        o.status.success(),
-        "leap {args:?} failed\nstdout:\n{stdout}\nstderr:\n{}",
-        String::from_utf8_lossy(&o.stderr)
-    );
-    stdout
-}
-
-/// Runs a command that must fail; returns its stderr.
-fn fails(args: &[&str], cwd: &Path) -> String {
-    let o = leap(args, cwd);
-    let stderr = String::from_utf8_lossy(&o.stderr).to_string();
-    assert!(!o.status.success(), "leap {args:?} should have failed");
-    assert!(
-        !stderr.contains("panicked"),
-        "leap {args:?} panicked:\n{stderr}"
-    );
-    stderr
-}
-
-fn json(path: &Path) -> Value {
-    serde_json::from_slice(&std::fs::read(path).unwrap()).unwrap()
-}
 
 fn arr6(v: &Value) -> [f64; 6] {
     let a = v.as_array().expect("array");

@@ -2,38 +2,11 @@
 //! printed and written as JSON; bad windows fail with a message naming the problem,
 //! a non-zero exit and no JSON file.
 
+mod common;
+
 use std::path::Path;
-use std::process::{Command, Output};
 
-fn leap(args: &[&str], cwd: &Path) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_leap"))
-        .args(args)
-        .current_dir(cwd)
-        .output()
-        .expect("the leap binary runs")
-}
-
-fn ok(args: &[&str], cwd: &Path) -> String {
-    let o = leap(args, cwd);
-    let stdout = String::from_utf8_lossy(&o.stdout).to_string();
-    assert!(
-        o.status.success(),
-        "leap {args:?} failed\nstdout:\n{stdout}\nstderr:\n{}",
-        String::from_utf8_lossy(&o.stderr)
-    );
-    stdout
-}
-
-fn fails(args: &[&str], cwd: &Path) -> String {
-    let o = leap(args, cwd);
-    let stderr = String::from_utf8_lossy(&o.stderr).to_string();
-    assert!(!o.status.success(), "leap {args:?} should have failed");
-    assert!(
-        !stderr.contains("panicked"),
-        "leap {args:?} panicked:\n{stderr}"
-    );
-    stderr
-}
+use common::{fails, ok};
 
 fn record(damage: &str, specimen: &str, secs: &str, seed: &str, out: &str, cwd: &Path) {
     ok(

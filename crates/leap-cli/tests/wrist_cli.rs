@@ -3,44 +3,9 @@
 //! references, and the bad inputs (zero payload mass, no orientation change, a wrist
 //! file that does not match the mechanism) as clear errors that write nothing.
 
-use std::path::Path;
-use std::process::{Command, Output};
+mod common;
 
-use serde_json::Value;
-
-fn leap(args: &[&str], cwd: &Path) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_leap"))
-        .args(args)
-        .current_dir(cwd)
-        .output()
-        .expect("the leap binary runs")
-}
-
-fn ok(args: &[&str], cwd: &Path) -> String {
-    let o = leap(args, cwd);
-    let stdout = String::from_utf8_lossy(&o.stdout).to_string();
-    assert!(
-        o.status.success(),
-        "leap {args:?} failed\nstdout:\n{stdout}\nstderr:\n{}",
-        String::from_utf8_lossy(&o.stderr)
-    );
-    stdout
-}
-
-fn fails(args: &[&str], cwd: &Path) -> String {
-    let o = leap(args, cwd);
-    let stderr = String::from_utf8_lossy(&o.stderr).to_string();
-    assert!(!o.status.success(), "leap {args:?} should have failed");
-    assert!(
-        !stderr.contains("panicked"),
-        "leap {args:?} panicked:\n{stderr}"
-    );
-    stderr
-}
-
-fn json(path: &Path) -> Value {
-    serde_json::from_slice(&std::fs::read(path).unwrap()).unwrap()
-}
+use common::{fails, json, ok};
 
 #[test]
 fn wrist_adapt_eval_predict_from_ft_and_payload_references() {
