@@ -40,7 +40,12 @@ pub struct NodeConfig {
     /// Summed wrench of all actuators (published only with more than one).
     #[serde(default)]
     pub total: Option<TotalConfig>,
+    /// Independent HSAs, each with its own pose, output and weights. Empty in wrist mode.
+    #[serde(default)]
     pub actuators: Vec<ActuatorConfig>,
+    /// Wrist mode: one mechanism of several HSAs on one base F/T frame ([`crate::wrist`]).
+    #[serde(default)]
+    pub wrist: Option<WristConfig>,
 }
 
 /// Reliability of the wrench publishers. A reliable writer matches reliable and
@@ -200,6 +205,123 @@ pub struct ActuatorConfig {
     pub reference_clock_offset_s: f64,
 }
 
+/// Wrist mode: the HSAs of one parallel mechanism (the paper's 6-DoF wrist) on one
+/// F/T frame under its base. The node derives every HSA's LEAP input from the
+/// platform pose and the servo angles through the mechanism file, exactly as
+/// `leap wrist adapt|predict` do, and publishes the predicted total base wrench.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WristConfig {
+    /// Mechanism file (TOML, crates/leap-mechanism/examples/); the paper's wrist when absent.
+    #[serde(default)]
+    pub mechanism: Option<PathBuf>,
+    /// Where the platform pose in the base frame comes from.
+    pub pose: PlatformPoseSource,
+    /// The servo angles, one joint per mechanism slot.
+    pub servo: WristServoConfig,
+    /// geometry_msgs/msg/WrenchStamped: the predicted total wrench on the base F/T frame.
+    #[serde(default = "default_wrist_output")]
+    pub output_topic: String,
+    /// frame_id of the outputs: the base (F/T sensor) frame of the mechanism.
+    #[serde(default = "default_wrist_frame")]
+    pub frame_id: String,
+    /// When set, each HSA's share of the total (in the base F/T frame) is also
+    /// published, on `<prefix><slot>` (e.g. `leap/wrist/hsa0` .. `hsa5`).
+    #[serde(default)]
+    pub actuator_topic_prefix: Option<String>,
+    /// geometry_msgs/msg/WrenchStamped of the F/T sensor under the base, for adaptation.
+    #[serde(default)]
+    pub reference_topic: Option<String>,
+    /// Initial weights: a multi-actuator weights file as `leap wrist adapt` writes it;
+    /// every HSA at its ensemble mean when absent.
+    #[serde(default)]
+    pub weights: Option<PathBuf>,
+    /// Where adapted weights are saved (atomically), in the same format.
+    pub weights_out: PathBuf,
+    /// Added to the pose stamps (s); the outputs carry the corrected stamp.
+    #[serde(default)]
+    pub pose_clock_offset_s: f64,
+    /// Added to the reference F/T stamps before pairing (s).
+    #[serde(default)]
+    pub reference_clock_offset_s: f64,
+    /// Known payloads for adaptation without an F/T sensor, each with its own Trigger service.
+    #[serde(default)]
+    pub payloads: Vec<PayloadConfig>,
+}
+
+/// The platform pose source of the wrist.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case", deny_unknown_fields)]
+pub enum PlatformPoseSource {
+    /// `T_base_platform` through any chain of /tf and /tf_static edges.
+    Tf { parent: String, child: String },
+    /// An AprilTag detection `T_camera_tag` on tf (e.g. apriltag_ros), turned into the
+    /// platform pose with the mechanism file's `camera_in_base` and `tag_in_platform`.
+    Tag { camera: String, tag: String },
+}
+
+/// One sensor_msgs/msg/JointState topic carrying every servo of the mechanism.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WristServoConfig {
+    pub topic: String,
+    /// Joint name of each mechanism slot, in slot order (six for the paper's wrist).
+    pub joints: Vec<String>,
+    /// Added to this stream's stamps (s).
+    #[serde(default)]
+    pub clock_offset_s: f64,
+}
+
+/// A known payload the wrist can hold for adaptation (issue 7, part 4): the same
+/// reference as `leap wrist adapt --reference payload.toml`, with gravity taken
+/// from tf instead of time intervals.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PayloadConfig {
+    /// Names the payload in requests and in the default service name.
+    pub name: String,
+    pub payload: leap_method::reference::PointMass,
+    /// The platform's own mass; the mechanism file's platform when absent.
+    #[serde(default)]
+    pub platform: Option<leap_method::reference::PointMass>,
+    /// Smallest spread of gravity directions over the window (rad); 0.2 when absent.
+    #[serde(default)]
+    pub min_orientation_change_rad: Option<f64>,
+    /// A tf frame whose -z is gravity (REP 103, e.g. `world` or the arm's base):
+    /// gravity in the wrist base is looked up from `wrist.frame_id` to it per sample.
+    pub gravity_frame: String,
+    /// std_srvs/srv/Trigger that adapts with this payload; `leap/adapt_payload/<name>` when absent.
+    #[serde(default)]
+    pub service: Option<String>,
+}
+
+impl PayloadConfig {
+    pub fn service_name(&self) -> String {
+        self.service
+            .clone()
+            .unwrap_or_else(|| format!("leap/adapt_payload/{}", self.name))
+    }
+}
+
+impl WristConfig {
+    /// The mechanism file, or the paper's wrist.
+    pub fn load_mechanism(
+        &self,
+    ) -> Result<leap_mechanism::Mechanism, leap_mechanism::MechanismError> {
+        match &self.mechanism {
+            Some(p) => leap_mechanism::Mechanism::load(p),
+            None => Ok(leap_mechanism::Mechanism::paper_wrist()),
+        }
+    }
+}
+
+fn default_wrist_output() -> String {
+    "leap/wrist/wrench".into()
+}
+fn default_wrist_frame() -> String {
+    "wrist_base".into()
+}
+
 fn default_node_name() -> String {
     "leap_wrench".into()
 }
@@ -217,38 +339,43 @@ impl NodeConfig {
     }
 
     /// Every topic and service name of the configuration, with its TOML key.
-    pub fn topic_names(&self) -> Vec<(String, &str)> {
-        let mut out = Vec::new();
+    pub fn topic_names(&self) -> Vec<(String, String)> {
+        let mut out: Vec<(String, String)> = Vec::new();
+        let mut add = |k: String, v: &str| out.push((k, v.to_string()));
         let a = &self.adaptation;
         if let Some(s) = &a.service {
-            out.push(("adaptation.service".to_string(), s.as_str()));
+            add("adaptation.service".into(), s);
         }
         if let Some(c) = &a.command_topic {
-            out.push(("adaptation.command_topic".to_string(), c.as_str()));
+            add("adaptation.command_topic".into(), c);
         }
-        out.push((
-            "adaptation.result_topic".to_string(),
-            a.result_topic.as_str(),
-        ));
+        add("adaptation.result_topic".into(), &a.result_topic);
         if let Some(t) = &self.total {
-            out.push(("total.topic".to_string(), t.topic.as_str()));
+            add("total.topic".into(), &t.topic);
         }
         for (i, act) in self.actuators.iter().enumerate() {
             if let PoseSource::PoseStamped { topic } = &act.pose {
-                out.push((
-                    format!("actuators[{i}].pose.pose_stamped.topic"),
-                    topic.as_str(),
-                ));
+                add(format!("actuators[{i}].pose.pose_stamped.topic"), topic);
             }
             if let Some(s) = &act.servo {
-                out.push((format!("actuators[{i}].servo.topic"), s.topic.as_str()));
+                add(format!("actuators[{i}].servo.topic"), &s.topic);
             }
-            out.push((
-                format!("actuators[{i}].output_topic"),
-                act.output_topic.as_str(),
-            ));
+            add(format!("actuators[{i}].output_topic"), &act.output_topic);
             if let Some(r) = &act.reference_topic {
-                out.push((format!("actuators[{i}].reference_topic"), r.as_str()));
+                add(format!("actuators[{i}].reference_topic"), r);
+            }
+        }
+        if let Some(w) = &self.wrist {
+            add("wrist.servo.topic".into(), &w.servo.topic);
+            add("wrist.output_topic".into(), &w.output_topic);
+            if let Some(p) = &w.actuator_topic_prefix {
+                add("wrist.actuator_topic_prefix".into(), &format!("{p}0"));
+            }
+            if let Some(r) = &w.reference_topic {
+                add("wrist.reference_topic".into(), r);
+            }
+            for (k, p) in w.payloads.iter().enumerate() {
+                add(format!("wrist.payloads[{k}].service"), &p.service_name());
             }
         }
         out
@@ -265,6 +392,7 @@ impl NodeConfig {
             output_qos: OutputQos::default(),
             adaptation: AdaptationConfig::default(),
             total: None,
+            wrist: None,
             actuators: vec![ActuatorConfig {
                 name: "hsa".into(),
                 pose: PoseSource::Tf {
@@ -311,11 +439,23 @@ impl NodeConfig {
         names::validate_node_name(&self.node_name).map_err(|e| bad(format!("node_name: {e}")))?;
         names::validate_namespace(&self.namespace).map_err(|e| bad(format!("namespace: {e}")))?;
         for (key, topic) in self.topic_names() {
-            self.resolve(topic)
+            self.resolve(&topic)
                 .map_err(|e| bad(format!("{key}: {e}")))?;
         }
-        if self.actuators.is_empty() {
-            return Err(bad("no [[actuators]]: the node needs at least one".into()));
+        match (&self.wrist, self.actuators.is_empty()) {
+            (None, true) => {
+                return Err(bad(
+                    "no [[actuators]] and no [wrist]: the node needs at least one actuator".into(),
+                ))
+            }
+            (Some(_), false) => {
+                return Err(bad("[wrist] and [[actuators]] together: the wrist mode serves one mechanism; remove one of them".into()))
+            }
+            (Some(_), true) if self.total.is_some() => {
+                return Err(bad("[total] is for [[actuators]]: in wrist mode the total base wrench goes to wrist.output_topic".into()))
+            }
+            (Some(w), true) => validate_wrist(w, &bad)?,
+            (None, false) => {}
         }
         if self.domain_id > 232 {
             return Err(bad(format!(
@@ -385,6 +525,108 @@ impl NodeConfig {
             }
         }
         Ok(())
+    }
+}
+
+/// The wrist section: the mechanism loads, one joint per slot, sane frames and payloads.
+fn validate_wrist(w: &WristConfig, bad: &dyn Fn(String) -> NodeError) -> Result<(), NodeError> {
+    let m = w.load_mechanism().map_err(|e| {
+        bad(match &w.mechanism {
+            Some(_) => format!("wrist.mechanism: {e}"),
+            None => format!("wrist.mechanism (the paper's wrist): {e}"),
+        })
+    })?;
+    let slots = m.actuator_count();
+    let j = &w.servo.joints;
+    if j.len() != slots {
+        return Err(bad(format!(
+            "wrist.servo.joints: {} joint names, but the mechanism '{}' has {slots} HSA slots (one joint per slot, in slot order)",
+            j.len(),
+            m.name()
+        )));
+    }
+    let mut seen = std::collections::BTreeSet::new();
+    for (k, n) in j.iter().enumerate() {
+        if n.is_empty() || !seen.insert(n.as_str()) {
+            return Err(bad(format!(
+                "wrist.servo.joints[{k}] '{n}': joint names must be non-empty and distinct"
+            )));
+        }
+    }
+    let (key, a, b) = match &w.pose {
+        PlatformPoseSource::Tf { parent, child } => ("wrist.pose.tf", parent, child),
+        PlatformPoseSource::Tag { camera, tag } => ("wrist.pose.tag", camera, tag),
+    };
+    if a.is_empty() || b.is_empty() || a == b {
+        return Err(bad(format!(
+            "{key}: '{a}' and '{b}' must be two different frames"
+        )));
+    }
+    if w.frame_id.is_empty() {
+        return Err(bad("wrist.frame_id: the base F/T frame needs a name".into()));
+    }
+    for (key, v) in [
+        ("pose_clock_offset_s", w.pose_clock_offset_s),
+        ("reference_clock_offset_s", w.reference_clock_offset_s),
+        ("servo.clock_offset_s", w.servo.clock_offset_s),
+    ] {
+        if !v.is_finite() {
+            return Err(bad(format!(
+                "wrist.{key} = {v}: must be a finite number of seconds"
+            )));
+        }
+    }
+    let mut names = std::collections::BTreeSet::new();
+    for (k, p) in w.payloads.iter().enumerate() {
+        let key = format!("wrist.payloads[{k}]");
+        let ok_name = p
+            .name
+            .chars()
+            .next()
+            .is_some_and(|c| c.is_ascii_alphabetic())
+            && p.name
+                .chars()
+                .all(|c| c.is_ascii_alphanumeric() || c == '_')
+            && !p.name.contains("__");
+        if !ok_name {
+            return Err(bad(format!(
+                "{key}.name '{}': letters, digits and single '_', starting with a letter (it becomes part of a service name)",
+                p.name
+            )));
+        }
+        if !names.insert(p.name.as_str()) {
+            return Err(bad(format!("{key}.name '{}' is used twice", p.name)));
+        }
+        payload_reference(p, &m)
+            .validate(&format!("{key} ('{}')", p.name))
+            .map_err(|e| bad(e.to_string()))?;
+        if p.gravity_frame.is_empty() {
+            return Err(bad(format!(
+                "{key} ('{}').gravity_frame: name the tf frame whose -z is gravity",
+                p.name
+            )));
+        }
+    }
+    Ok(())
+}
+
+/// The reference of a configured payload, as `leap wrist adapt --reference` builds it:
+/// the payload plus the platform (the mechanism file's when not given).
+pub fn payload_reference(
+    p: &PayloadConfig,
+    m: &leap_mechanism::Mechanism,
+) -> leap_method::reference::PayloadReference {
+    let c = m.platform_com_m();
+    leap_method::reference::PayloadReference {
+        payload: p.payload.clone(),
+        platform: p
+            .platform
+            .clone()
+            .unwrap_or(leap_method::reference::PointMass {
+                mass_kg: m.platform_mass_kg(),
+                com_in_platform_m: [c.x, c.y, c.z],
+            }),
+        min_orientation_change_rad: p.min_orientation_change_rad.unwrap_or(0.2),
     }
 }
 

@@ -102,10 +102,12 @@ pub mod netns;
 pub mod node;
 pub mod tf;
 pub mod window;
+pub mod wrist;
 
 pub use config::{
-    ActuatorConfig, AdaptationConfig, FixedTransform, NodeConfig, PoseSource, ServiceMappingConfig,
-    ServoConfig, TotalConfig,
+    ActuatorConfig, AdaptationConfig, FixedTransform, NodeConfig, PayloadConfig,
+    PlatformPoseSource, PoseSource, ServiceMappingConfig, ServoConfig, TotalConfig, WristConfig,
+    WristServoConfig,
 };
 pub use error::NodeError;
 pub use node::{

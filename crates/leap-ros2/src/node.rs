@@ -37,7 +37,7 @@ use std::time::{Duration, Instant};
 use tracing::{info, warn};
 
 /// How often the loop checks the shutdown flag and the adaptation timers.
-const TICK: Duration = Duration::from_millis(20);
+pub(crate) const TICK: Duration = Duration::from_millis(20);
 
 /// Counts of one run, returned at shutdown (and logged).
 #[derive(Clone, Debug, Default, PartialEq, serde::Serialize)]
@@ -45,6 +45,8 @@ pub struct NodeSummary {
     pub poses_in: u64,
     pub wrenches_out: u64,
     pub totals_out: u64,
+    /// Wrist mode: per-HSA shares of the total published (`wrist.actuator_topic_prefix`).
+    pub actuator_shares_out: u64,
     /// Pose, reference or servo messages with a NaN/inf value, dropped.
     pub dropped_nonfinite: u64,
     /// Poses dropped because the model needs a servo angle and none was received yet.
@@ -120,7 +122,7 @@ fn initial_weights(
 const SERVO_HISTORY: usize = 64;
 
 /// Seconds to whole nanoseconds, so a zero offset leaves a stamp bit for bit.
-fn offset_ns(s: f64) -> i64 {
+pub(crate) fn offset_ns(s: f64) -> i64 {
     (s * 1e9).round() as i64
 }
 
@@ -129,7 +131,7 @@ pub fn sensor_qos(depth: usize) -> QosProfile {
     QosProfile::subscription_default().history(History::KeepLast { depth })
 }
 
-fn reliable_qos(depth: usize) -> QosProfile {
+pub(crate) fn reliable_qos(depth: usize) -> QosProfile {
     QosProfile::publisher_default()
         .reliability_reliable(WhenFull::DEFAULT)
         .history(History::KeepLast { depth })
@@ -222,6 +224,9 @@ pub fn run_model_node(
     stop: Arc<AtomicBool>,
 ) -> Result<NodeSummary, NodeError> {
     config.validate(Path::new("<node config>"))?;
+    if let Some(w) = &config.wrist {
+        return crate::wrist::run_wrist_node(&config, w, model, weights, stop);
+    }
     let mut acts = Vec::new();
     let mut servo_topics: Vec<String> = Vec::new();
     for a in &config.actuators {

@@ -64,24 +64,29 @@ impl WindowBuffer {
         };
         let refs = &self.references;
         for &(t, pose, servo) in &self.poses {
-            let i = refs.partition_point(|r| r.0 < t);
-            let best = [i.checked_sub(1), (i < refs.len()).then_some(i)]
-                .into_iter()
-                .flatten()
-                .min_by(|&a, &b| (refs[a].0 - t).abs().total_cmp(&(refs[b].0 - t).abs()));
-            match best {
-                Some(j) if (refs[j].0 - t).abs() <= tolerance => {
+            match nearest_within(refs, t, tolerance) {
+                Some(j) => {
                     out.poses.push(pose);
                     out.wrenches.push(refs[j].1);
                     if let (Some(e), Some(s)) = (out.extra.as_mut(), servo) {
                         e.push(s);
                     }
                 }
-                _ => out.unpaired_poses += 1,
+                None => out.unpaired_poses += 1,
             }
         }
         out
     }
+}
+
+/// Index of the reference (sorted by stamp) nearest to `t`, if within `tolerance` seconds.
+pub fn nearest_within(refs: &[(f64, Wrench)], t: f64, tolerance: f64) -> Option<usize> {
+    let i = refs.partition_point(|r| r.0 < t);
+    [i.checked_sub(1), (i < refs.len()).then_some(i)]
+        .into_iter()
+        .flatten()
+        .min_by(|&a, &b| (refs[a].0 - t).abs().total_cmp(&(refs[b].0 - t).abs()))
+        .filter(|&j| (refs[j].0 - t).abs() <= tolerance)
 }
 
 #[cfg(test)]
