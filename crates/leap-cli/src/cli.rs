@@ -49,11 +49,12 @@ pub struct Ros2Args {
     /// Model bundle written by `leap train`.
     #[arg(long)]
     pub model: PathBuf,
-    /// Initial ensemble weights (default: those in the config, else the ensemble mean).
+    /// Initial ensemble weights (default: those in the config, else the ensemble mean). In
+    /// wrist mode, a multi-actuator weights file as `leap wrist adapt` writes it.
     #[arg(long)]
     pub weights: Option<PathBuf>,
-    /// Node configuration (TOML; see crates/leap-ros2/examples/node.toml). Default: one HSA,
-    /// pose from the tf pair hsa_base -> hsa_top.
+    /// Node configuration (TOML; see crates/leap-ros2/examples/node.toml, and wrist.toml for
+    /// the 6-DoF wrist). Default: one HSA, pose from the tf pair hsa_base -> hsa_top.
     #[arg(long)]
     pub config: Option<PathBuf>,
 }

@@ -438,10 +438,6 @@ impl NodeConfig {
         };
         names::validate_node_name(&self.node_name).map_err(|e| bad(format!("node_name: {e}")))?;
         names::validate_namespace(&self.namespace).map_err(|e| bad(format!("namespace: {e}")))?;
-        for (key, topic) in self.topic_names() {
-            self.resolve(&topic)
-                .map_err(|e| bad(format!("{key}: {e}")))?;
-        }
         match (&self.wrist, self.actuators.is_empty()) {
             (None, true) => {
                 return Err(bad(
@@ -456,6 +452,10 @@ impl NodeConfig {
             }
             (Some(w), true) => validate_wrist(w, &bad)?,
             (None, false) => {}
+        }
+        for (key, topic) in self.topic_names() {
+            self.resolve(&topic)
+                .map_err(|e| bad(format!("{key}: {e}")))?;
         }
         if self.domain_id > 232 {
             return Err(bad(format!(
@@ -752,6 +752,134 @@ mod tests {
         .to_string();
         assert!(
             e.contains("reference_clock_offset_s") && e.contains("NaN"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn wrist_example_parses_with_the_paper_wrist() {
+        let text = include_str!("../examples/wrist.toml");
+        let cfg = NodeConfig::from_toml_str(text, Path::new("examples/wrist.toml")).unwrap();
+        assert!(cfg.actuators.is_empty());
+        let w = cfg.wrist.as_ref().unwrap();
+        assert_eq!(w.servo.joints.len(), 6);
+        assert_eq!(
+            w.pose,
+            PlatformPoseSource::Tag {
+                camera: "wrist_camera".into(),
+                tag: "wrist_tag".into()
+            }
+        );
+        assert_eq!(w.load_mechanism().unwrap().actuator_count(), 6);
+        assert_eq!(w.payloads[0].service_name(), "leap/adapt_payload/mass_200g");
+        assert_eq!(
+            cfg.resolve(&w.payloads[0].service_name()).unwrap(),
+            "/leap/adapt_payload/mass_200g"
+        );
+        // The platform defaults to the mechanism file's, as `leap wrist adapt --reference`.
+        let m = w.load_mechanism().unwrap();
+        let r = payload_reference(&w.payloads[0], &m);
+        assert_eq!(r.platform.mass_kg, m.platform_mass_kg());
+        assert_eq!(r.min_orientation_change_rad, 0.2);
+    }
+
+    fn wrist(extra_wrist: &str, joints: &str, extra_top: &str) -> String {
+        format!(
+            "{extra_top}\n[wrist]\npose = {{ tf = {{ parent = 'wrist_base', child = 'wrist_platform' }} }}\nservo = {{ topic = '/joint_states', joints = [{joints}] }}\nweights_out = 'w.json'\n{extra_wrist}\n"
+        )
+    }
+    const SIX: &str = "'a','b','c','d','e','f'";
+
+    #[test]
+    fn bad_wrist_configs_name_the_field() {
+        let ok = NodeConfig::from_toml_str(&wrist("", SIX, ""), Path::new("w.toml")).unwrap();
+        assert_eq!(ok.wrist.unwrap().output_topic, "leap/wrist/wrench");
+        let payload = "[[wrist.payloads]]\nname = 'm1'\npayload = { mass_kg = 0.2, com_in_platform_m = [0.0, 0.0, 0.03] }\ngravity_frame = 'world'";
+        assert!(NodeConfig::from_toml_str(&wrist(payload, SIX, ""), Path::new("w.toml")).is_ok());
+        for (w, joints, top, needles) in [
+            (
+                "mechanism = '/nonexistent/wrist.toml'",
+                SIX,
+                "",
+                vec!["wrist.mechanism", "/nonexistent/wrist.toml"],
+            ),
+            (
+                "",
+                "'a','b','c','d','e'",
+                "",
+                vec!["wrist.servo.joints", "5 joint names", "6 HSA slots"],
+            ),
+            (
+                "",
+                "'a','b','c','d','e','a'",
+                "",
+                vec!["wrist.servo.joints[5]", "distinct"],
+            ),
+            (
+                &payload.replace("0.2", "0.0"),
+                SIX,
+                "",
+                vec!["wrist.payloads[0] ('m1')", "payload.mass_kg"],
+            ),
+            (
+                &payload.replace("'m1'", "'2kg'"),
+                SIX,
+                "",
+                vec!["wrist.payloads[0].name", "2kg"],
+            ),
+            (
+                &payload.replace("'world'", "''"),
+                SIX,
+                "",
+                vec!["gravity_frame"],
+            ),
+            (
+                &format!("{payload}\n{payload}"),
+                SIX,
+                "",
+                vec!["wrist.payloads[1].name 'm1' is used twice"],
+            ),
+            (
+                "pose_clock_offset_s = inf",
+                SIX,
+                "",
+                vec!["wrist.pose_clock_offset_s"],
+            ),
+            (
+                "output_topic = 'leap//w'",
+                SIX,
+                "",
+                vec!["wrist.output_topic"],
+            ),
+            (
+                "",
+                SIX,
+                "[[actuators]]\nname='a'\npose={tf={parent='b',child='t'}}\noutput_topic='/w'\nframe_id='b'\nweights_out='w.json'",
+                vec!["[wrist] and [[actuators]]"],
+            ),
+        ] {
+            let e = NodeConfig::from_toml_str(&wrist(w, joints, top), Path::new("w.toml"))
+                .unwrap_err()
+                .to_string();
+            for n in &needles {
+                assert!(e.contains("w.toml") && e.contains(n), "{n}: {e}");
+            }
+        }
+        // A mechanism file with an impossible geometry: the mechanism's own error, under the key.
+        let dir = tempfile::tempdir().unwrap();
+        let bad = dir.path().join("bad.toml");
+        let text = leap_mechanism::Mechanism::paper_wrist()
+            .to_toml_string()
+            .replace("r_upper_m = 0.029", "r_upper_m = -0.029");
+        std::fs::write(&bad, text).unwrap();
+        let e = NodeConfig::from_toml_str(
+            &wrist(&format!("mechanism = '{}'", bad.display()), SIX, ""),
+            Path::new("w.toml"),
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(
+            e.contains("wrist.mechanism") && e.contains("r_upper_m"),
             "{e}"
         );
     }

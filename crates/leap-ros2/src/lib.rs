@@ -26,6 +26,17 @@
 //! (`max_samples`, DDS keep-last depths), so memory is bounded at any rate.
 //! SIGINT/SIGTERM stop the node cleanly ([`run_node`]).
 //!
+//! # Wrist mode (`[wrist]`, [`wrist`])
+//!
+//! Instead of independent `[[actuators]]`, a `[wrist]` section serves one parallel
+//! mechanism of HSAs (the paper's 6-DoF wrist) on the F/T frame under its base: the
+//! platform pose (an AprilTag detection on tf, or a tf chain base -> platform) and one
+//! JointState with every servo angle become each HSA's LEAP input through the mechanism
+//! file (`leap-mechanism`), the per-HSA weights of `leap wrist adapt` combine the members
+//! into the total base wrench, and adaptation solves `adapt_multi` against the F/T
+//! sensor (`adaptation.service`) or a known payload (one Trigger service per
+//! `[[wrist.payloads]]`). See `examples/wrist.toml` and docs/ros2.md.
+//!
 //! # Configuration (`leap ros2 --config NODE.toml`)
 //!
 //! ```toml

@@ -81,7 +81,7 @@ fn motion(m: &Mechanism, n: usize, seed: u64) -> Motion {
     let mut block = vec![0.0; 6];
     let platform = (0..n)
         .map(|k| {
-            if k % 10 == 0 {
+            if k.is_multiple_of(10) {
                 block = (0..6).map(|_| rng.random_range(-0.6..0.6)).collect();
             }
             servo.push(block.clone());
@@ -457,7 +457,7 @@ gravity_frame = "world"
     // Sample k: the servo block of k+1 (stamped at its first sample, so the node keeps
     // using block k's until then), then the tag detection and the arm's pose, together.
     let publish = |k: usize, with_ft: Option<&MultiEnsembleWeights>| {
-        if k % 10 == 0 {
+        if k.is_multiple_of(10) {
             for j in [k, k + 10] {
                 let mut names: Vec<String> = JOINTS.iter().rev().map(|s| s.to_string()).collect();
                 names.insert(2, "gripper".into());
