@@ -21,6 +21,10 @@
 //! `cyclonedds` is installed under cargo's target dir with pip when python3
 //! cannot import it (before entering the namespace, which has no network).
 //! LEAP_SKIP_DDS_TESTS=1 skips the test with a printed reason.
+//!
+//! The second test drives the node's wrist mode from the same peer (`main_wrist`):
+//! AprilTag detections and the arm's pose on /tf, six servos in one JointState, the F/T
+//! sensor, and the F/T and payload Trigger services (see `cyclone_dds_peer_drives_the_wrist`).
 
 mod common;
 
@@ -50,8 +54,14 @@ impl Drop for KillOnDrop {
     }
 }
 
-/// A PYTHONPATH under which python3 imports cyclonedds (empty: it already does).
+/// A PYTHONPATH under which python3 imports cyclonedds (empty: it already does). Once per
+/// test process: the tests of this file run in parallel and must not pip-install twice.
 fn ensure_cyclonedds() -> Result<String, String> {
+    static ONCE: std::sync::OnceLock<Result<String, String>> = std::sync::OnceLock::new();
+    ONCE.get_or_init(install_cyclonedds).clone()
+}
+
+fn install_cyclonedds() -> Result<String, String> {
     let imports = |path: &str| {
         Command::new("python3")
             .args(["-c", "import cyclonedds.domain"])
@@ -355,6 +365,253 @@ reference_clock_offset_s = {ref_off}
         lat["median"].as_f64().unwrap_or(f64::NAN) * 1e3,
         lat["p99"].as_f64().unwrap_or(f64::NAN) * 1e3,
         lat["n"],
+        t0.elapsed().as_secs_f64()
+    );
+}
+
+/// The wrist mode driven by the Cyclone peer: the AprilTag detection and the arm's
+/// world -> wrist_base on /tf, six servos in one JointState, the F/T sensor, then the
+/// F/T Trigger service and a payload's Trigger service as rmw_cyclonedds calls them.
+/// Every total wrench Cyclone receives equals `predict_multi` with the weights in force
+/// (the initial file, then each file the node saved).
+#[test]
+fn cyclone_dds_peer_drives_the_wrist() {
+    use common::wrist::{gravity_orientation, library_total, motion, skewed_weights, JOINTS};
+    use leap_mechanism::Mechanism;
+    use leap_method::multi::MultiEnsembleWeights;
+
+    let skip = std::env::var(SKIP_ENV).map(|v| v == "1").unwrap_or(false);
+    if skip {
+        eprintln!("skipped: {SKIP_ENV}=1 (the Cyclone DDS wrist test did not run)");
+        return;
+    }
+    if std::env::var_os(INNER_ENV).is_none() {
+        match ensure_cyclonedds() {
+            Ok(p) => std::env::set_var(PYTHONPATH_ENV, p),
+            Err(e) => panic!(
+                "\n*** the Cyclone DDS wrist test cannot get its peer: {e}\n\
+                 *** install it with `python3 -m pip install cyclonedds`, or set {SKIP_ENV}=1 to skip\n"
+            ),
+        }
+    }
+    match reexec_in_private_netns(&[
+        "cyclone_dds_peer_drives_the_wrist",
+        "--exact",
+        "--nocapture",
+        "--test-threads=1",
+    ]) {
+        Ok(Netns::Inside) => {}
+        Ok(Netns::RanInside) => return,
+        Ok(Netns::Skipped) => return eprintln!("skipped: {SKIP_ENV}=1"),
+        Err(e) => panic!("{e}"),
+    }
+    let t0 = Instant::now();
+    let dir = tempfile::tempdir().unwrap();
+    let (model, _) = common::tiny_model();
+    let model_dir = dir.path().join("model");
+    model.save(&model_dir).unwrap();
+    let mech = Mechanism::paper_wrist();
+    let w0 = skewed_weights(&model, 0.5);
+    let w0_path = dir.path().join("w0.json");
+    w0.save(&w0_path).unwrap();
+    let w_true = skewed_weights(&model, 2.5);
+    let weights_out = dir.path().join("adapted.json");
+
+    const N: usize = 2500;
+    let mo = motion(&mech, N + 20, 21);
+    let (t_base_camera, t_platform_tag) = (mech.t_base_camera(), mech.t_platform_tag());
+    let ns_of = |k: usize| T0_NS + k as i64 * PERIOD_NS;
+    let part = |p: &Pose| {
+        let (t, q) = parts_from_pose(p);
+        vec![t.x, t.y, t.z, q.x, q.y, q.z, q.w]
+    };
+    let joint_msg = |j: usize| {
+        json!({"ns": ns_of(j), "names": JOINTS.iter().rev().collect::<Vec<_>>(),
+               "positions": mo.servo[j].iter().rev().collect::<Vec<_>>()})
+    };
+    let samples: Vec<Value> = (0..N)
+        .map(|k| {
+            let t_camera_tag = t_base_camera.inverse() * mo.platform[k] * t_platform_tag;
+            let world_base = Isometry3::from_parts(
+                nalgebra::Translation3::new(0.3, 0.1, 0.5),
+                gravity_orientation(k),
+            );
+            let joints = if k % 10 == 0 {
+                vec![joint_msg(k), joint_msg(k + 10)]
+            } else {
+                Vec::new()
+            };
+            json!({
+                "ns": ns_of(k),
+                "edges": [["wrist_camera", "wrist_tag", part(&t_camera_tag)],
+                          ["world", "wrist_base", part(&world_base)]],
+                "joints": joints,
+                "reference": library_total(&model, &mech, &w_true, &mo.platform[k], &mo.servo[k]).to_vec(),
+            })
+        })
+        .collect();
+    let spec = json!({
+        "mode": "wrist",
+        "output_topic": "rt/leap/wrist/wrench",
+        "period_ns": PERIOD_NS,
+        "block": 10,
+        "guid": 0x0bad_cafe_u64,
+        "weights_out": weights_out.display().to_string(),
+        "phases": [
+            {"name": "initial", "count": 150},
+            {"name": "ft", "service": "leap/adapt", "reference": true},
+            {"name": "after_ft", "count": 80},
+            {"name": "payload", "service": "leap/adapt_payload/m200", "reference": false},
+            {"name": "after_payload", "count": 80},
+        ],
+        "samples": samples,
+    });
+    let spec_path = dir.path().join("spec.json");
+    std::fs::write(&spec_path, spec.to_string()).unwrap();
+    let cfg = format!(
+        r#"
+node_name = "leap_wrist"
+localhost_only = true
+[adaptation]
+window_s = 1.0
+reference_timeout_s = 0.5
+align_tolerance_s = 0.001
+service = "leap/adapt"
+result_topic = "leap/adaptation_result"
+service_mapping = "cyclone"
+[wrist]
+pose = {{ tag = {{ camera = "wrist_camera", tag = "wrist_tag" }} }}
+servo = {{ topic = "/joint_states", joints = ["s0", "s1", "s2", "s3", "s4", "s5"] }}
+output_topic = "leap/wrist/wrench"
+reference_topic = "ft_sensor/wrench"
+weights = "{w0}"
+weights_out = "{w}"
+[[wrist.payloads]]
+name = "m200"
+payload = {{ mass_kg = 0.2, com_in_platform_m = [0.004, -0.002, 0.03] }}
+gravity_frame = "world"
+"#,
+        w0 = w0_path.display(),
+        w = weights_out.display(),
+    );
+    let cfg_path = dir.path().join("wrist.toml");
+    std::fs::write(&cfg_path, cfg).unwrap();
+
+    let log_path = dir.path().join("node.log");
+    let node = Command::new(env!("CARGO_BIN_EXE_leap-ros2-node"))
+        .arg("--model")
+        .arg(&model_dir)
+        .arg("--config")
+        .arg(&cfg_path)
+        .env("NO_COLOR", "1")
+        .env("RUST_LOG", "info,rustdds=warn")
+        .stderr(Stdio::from(std::fs::File::create(&log_path).unwrap()))
+        .spawn()
+        .expect("node binary starts");
+    let _node = KillOnDrop(node);
+    let out_path = dir.path().join("peer_out.json");
+    let peer_log = dir.path().join("peer.log");
+    let peer = Command::new("python3")
+        .arg(Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/cyclone_peer.py"))
+        .arg(&spec_path)
+        .arg(&out_path)
+        .env(
+            "PYTHONPATH",
+            std::env::var(PYTHONPATH_ENV).unwrap_or_default(),
+        )
+        .env(
+            "CYCLONEDDS_URI",
+            "<CycloneDDS><Domain><General><Interfaces><NetworkInterface name=\"lo\" multicast=\"true\"/></Interfaces></General></Domain></CycloneDDS>",
+        )
+        .stdout(Stdio::from(std::fs::File::create(&peer_log).unwrap()))
+        .stderr(Stdio::from(
+            std::fs::File::options()
+                .append(true)
+                .open(&peer_log)
+                .unwrap(),
+        ))
+        .spawn()
+        .expect("python3 starts");
+    let mut peer = KillOnDrop(peer);
+    let deadline = Instant::now() + std::time::Duration::from_secs(60);
+    let status = loop {
+        if let Some(s) = peer.0.try_wait().unwrap() {
+            break s;
+        }
+        assert!(
+            Instant::now() < deadline,
+            "the Cyclone wrist peer did not finish in 60 s"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    };
+    let logs = || {
+        format!(
+            "peer log:\n{}\nnode log:\n{}",
+            std::fs::read_to_string(&peer_log).unwrap_or_default(),
+            std::fs::read_to_string(&log_path).unwrap_or_default()
+        )
+    };
+    assert!(
+        status.success(),
+        "Cyclone wrist peer failed: {status}\n{}",
+        logs()
+    );
+    let out: Value = serde_json::from_str(&std::fs::read_to_string(&out_path).unwrap()).unwrap();
+
+    let check = |phase: &str, w: &MultiEnsembleWeights, min: usize| {
+        let got = out[phase].as_object().unwrap();
+        assert!(
+            got.len() >= min,
+            "{phase}: {} wrenches\n{}",
+            got.len(),
+            logs()
+        );
+        for (k, v) in got {
+            let stamp: i64 = k.parse().unwrap();
+            let i = ((stamp - T0_NS) / PERIOD_NS) as usize;
+            let v = v.as_array().unwrap();
+            assert_eq!(v[0], "wrist_base");
+            let got: Vec<f64> = v[1..].iter().map(|x| x.as_f64().unwrap()).collect();
+            let expect = library_total(&model, &mech, w, &mo.platform[i], &mo.servo[i]);
+            assert!(
+                close(&got, &expect),
+                "{phase}, sample {i}: Cyclone received {got:?}, predict_multi gives {expect:?}"
+            );
+        }
+        got.len()
+    };
+    let reply_doc = |phase: &str| -> Value {
+        let r = &out[phase];
+        assert_eq!(r["success"], true, "{phase}: {r}\n{}", logs());
+        assert_eq!(r["client_guid"].as_u64(), Some(0x0bad_cafe));
+        let doc: Value = serde_json::from_str(r["message"].as_str().unwrap()).unwrap();
+        let topic: Value =
+            serde_json::from_str(r["result_topic"][0].as_str().expect("result on the topic"))
+                .unwrap();
+        assert_eq!(topic, doc);
+        doc
+    };
+    let n0 = check("initial", &w0, 147);
+    let ft = reply_doc("ft");
+    assert_eq!(out["ft"]["sequence_number"].as_i64(), Some(1));
+    assert!(ft["samples"].as_u64().unwrap() >= 100, "{ft}");
+    let w_ft = MultiEnsembleWeights::load(&dir.path().join("adapted.json.ft")).unwrap();
+    assert_ne!(w_ft, w0);
+    let n1 = check("after_ft", &w_ft, 78);
+    let pl = reply_doc("payload");
+    assert_eq!(out["payload"]["sequence_number"].as_i64(), Some(2));
+    assert_eq!(pl["payload"], "m200", "{pl}");
+    assert_eq!(pl["samples_without_gravity"], 0, "{pl}");
+    let w_pl = MultiEnsembleWeights::load(&dir.path().join("adapted.json.payload")).unwrap();
+    assert_ne!(w_pl, w_ft);
+    let n2 = check("after_payload", &w_pl, 78);
+    eprintln!(
+        "Cyclone wrist peer: {n0}/150, {n1}/80, {n2}/80 wrist wrenches equal to predict_multi; \
+         F/T service {:.2} s ({} samples), payload service {:.2} s ({} samples); test {:.1} s",
+        out["ft"]["service_s"].as_f64().unwrap_or(f64::NAN),
+        ft["samples"],
+        out["payload"]["service_s"].as_f64().unwrap_or(f64::NAN),
+        pl["samples"],
         t0.elapsed().as_secs_f64()
     );
 }

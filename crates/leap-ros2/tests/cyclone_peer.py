@@ -12,6 +12,12 @@ Input (argv[1], JSON from the Rust test): the static transform, the per-sample d
 transforms, servo angles and reference wrenches, phase sizes. Output (argv[2], JSON):
 every wrench received on /leap/wrench with the stamp it carried, the service reply, the
 result topic text and the publish-to-receive latencies. The Rust side checks the numbers.
+
+With `"mode": "wrist"` in the spec it drives the node's wrist mode instead
+(`main_wrist`): per sample a TFMessage of several edges (the AprilTag detection and the
+arm's world -> wrist_base), the JointState messages due before it (six servos) and the F/T
+reference; phases of plain samples and of Trigger calls on named services (the F/T
+adaptation, a payload's adaptation), copying the node's weights file after each reply.
 """
 
 import json
@@ -299,5 +305,127 @@ def main():
     os.replace(out_path + ".tmp", out_path)
 
 
+def main_wrist(spec, out_path):
+    """The wrist mode: everything the node sees is precomputed by the Rust test."""
+    import shutil
+    dp = DomainParticipant(0)
+    topic = lambda name, ty: Topic(dp, name, ty)
+    w_tf = DataWriter(dp, topic("rt/tf", TFMessage), qos=qos_tf())
+    w_ft = DataWriter(dp, topic("rt/ft_sensor/wrench", WrenchStamped), qos=qos_sensor())
+    w_js = DataWriter(dp, topic("rt/joint_states", JointState), qos=qos_sensor(50))
+    r_out = DataReader(dp, topic(spec["output_topic"], WrenchStamped), qos=qos_reliable(4000))
+    r_res = DataReader(dp, topic("rt/leap/adaptation_result", String), qos=qos_reliable())
+    services = {}
+    for ph in spec["phases"]:
+        if "service" in ph and ph["service"] not in services:
+            name = ph["service"]
+            services[name] = (
+                DataWriter(dp, topic("rq/" + name + "Request", TriggerRequest), qos=qos_reliable()),
+                DataReader(dp, topic("rr/" + name + "Reply", TriggerResponse), qos=qos_reliable()))
+    samples = spec["samples"]
+    received = {}
+
+    def drain():
+        for m in r_out.take(N=1000):
+            if isinstance(m, WrenchStamped):
+                k = m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec
+                f, t = m.wrench.force, m.wrench.torque
+                received[k] = [m.header.frame_id, f.x, f.y, f.z, t.x, t.y, t.z]
+
+    def send(i, reference):
+        s = samples[i]
+        for j in s["joints"]:
+            w_js.write(JointState(header=Header(stamp=stamp(j["ns"]), frame_id=""),
+                                  name=j["names"], position=j["positions"],
+                                  velocity=[], effort=[]))
+        time.sleep(0.0005)
+        w_tf.write(TFMessage(transforms=[transform(p, c, s["ns"], t) for p, c, t in s["edges"]]))
+        if reference:
+            r = s["reference"]
+            w_ft.write(WrenchStamped(header=Header(stamp=stamp(s["ns"]), frame_id="ft_sensor"),
+                                     wrench=Wrench(force=Vector3(*r[:3]), torque=Vector3(*r[3:]))))
+        return s["ns"]
+
+    # Discovery: until the node's first wrench comes back; then resume at a servo block.
+    i = 0
+    deadline = time.time() + 20
+    while not received:
+        if time.time() > deadline:
+            sys.exit("cyclone wrist peer: no wrench on %s within 20 s" % spec["output_topic"])
+        send(i, False)
+        i += 1
+        time.sleep(0.05)
+        drain()
+    time.sleep(0.3)
+    drain()
+    received.clear()
+    block = spec["block"]
+
+    def at_block(i):
+        # Resume at the next servo block, its JointState sent well before its first pose.
+        i = (i // block + 1) * block
+        for j in samples[i]["joints"]:
+            w_js.write(JointState(header=Header(stamp=stamp(j["ns"]), frame_id=""),
+                                  name=j["names"], position=j["positions"],
+                                  velocity=[], effort=[]))
+        time.sleep(0.05)
+        return i
+
+    i = at_block(i)
+    out = {}
+    seq = 0
+    for ph in spec["phases"]:
+        if "count" in ph:
+            sent = []
+            for _ in range(ph["count"]):
+                sent.append(send(i, False))
+                i += 1
+                time.sleep(spec["period_ns"] * 1e-9)
+                drain()
+            time.sleep(0.3)
+            drain()
+            out[ph["name"]] = {str(k): v for k, v in received.items() if k in set(sent)}
+            out[ph["name"] + "_sent"] = sent
+            received.clear()
+        else:
+            w_rq, r_rr = services[ph["service"]]
+            seq += 1
+            t_call = time.time()
+            w_rq.write(TriggerRequest(client_guid=spec["guid"], sequence_number=seq,
+                                      structure_needs_at_least_one_member=0))
+            reply = None
+            deadline = time.time() + 15
+            while reply is None:
+                if time.time() > deadline:
+                    sys.exit("cyclone wrist peer: no reply on rr/%sReply within 15 s" % ph["service"])
+                send(i, ph["reference"])
+                i += 1
+                time.sleep(spec["period_ns"] * 1e-9)
+                for r in r_rr.take(N=10):
+                    if isinstance(r, TriggerResponse):
+                        reply = r
+            shutil.copyfile(spec["weights_out"], spec["weights_out"] + "." + ph["name"])
+            results = []
+            deadline = time.time() + 5
+            while not results and time.time() < deadline:
+                results = [m.data for m in r_res.take(N=10) if isinstance(m, String)]
+                time.sleep(0.02)
+            out[ph["name"]] = {"client_guid": reply.client_guid,
+                               "sequence_number": reply.sequence_number,
+                               "success": reply.success, "message": reply.message,
+                               "service_s": time.time() - t_call, "result_topic": results}
+            i = at_block(i)
+            drain()
+            received.clear()
+    out["samples_used"] = i
+    with open(out_path + ".tmp", "w") as f:
+        json.dump(out, f)
+    import os
+    os.replace(out_path + ".tmp", out_path)
+
+
 if __name__ == "__main__":
-    main()
+    if json.load(open(sys.argv[1])).get("mode") == "wrist":
+        main_wrist(json.load(open(sys.argv[1])), sys.argv[2])
+    else:
+        main()

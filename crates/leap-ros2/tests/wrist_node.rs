@@ -17,10 +17,12 @@
 
 mod common;
 
+use common::wrist::{gravity_orientation, library_total, motion, payload, skewed_weights, JOINTS};
+
 use leap_mechanism::Mechanism;
-use leap_method::multi::{adapt_multi, predict_multi, ActuatorInputs, MultiEnsembleWeights};
+use leap_method::multi::{adapt_multi, ActuatorInputs, MultiEnsembleWeights};
 use leap_method::reference::{PayloadReference, PointMass};
-use leap_method::{AdaptConfig, LeapModel, Pose, Wrench};
+use leap_method::{AdaptConfig, Pose, Wrench};
 use leap_ros2::frames::parts_from_pose;
 use leap_ros2::msgs::{
     type_names as tn, Header, JointState, TfMessage, Time, Transform, TransformStamped,
@@ -28,9 +30,8 @@ use leap_ros2::msgs::{
 };
 use leap_ros2::netns::{reexec_in_private_netns, Netns};
 use leap_ros2::wrist::{solve_wrist_window, WristReference, WristSample};
-use leap_ros2::{make_context, msgs, run_model_node, sensor_qos, NodeConfig, PayloadConfig};
-use nalgebra::{Isometry3, UnitQuaternion, Vector3};
-use rand::{RngExt, SeedableRng};
+use leap_ros2::{make_context, msgs, run_model_node, sensor_qos, NodeConfig};
+use nalgebra::{Isometry3, Vector3};
 use ros2_client::dds::ServiceMapping;
 use ros2_client::qos::{History, QosProfile, WhenFull};
 use ros2_client::{Name, NodeName, NodeOptions};
@@ -40,106 +41,10 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-const JOINTS: [&str; 6] = ["s0", "s1", "s2", "s3", "s4", "s5"];
-
-/// The library's prediction for one sample, inputs derived from the mechanism here.
-fn library_total(
-    model: &LeapModel,
-    m: &Mechanism,
-    w: &MultiEnsembleWeights,
-    p: &Pose,
-    servo: &[f64],
-) -> Wrench {
-    let inputs = m.actuator_inputs(p, servo);
-    let bases: Vec<Pose> = (0..6).map(|i| m.t_base_actuator(i, servo[i])).collect();
-    let acts: Vec<ActuatorInputs> = (0..6)
-        .map(|i| ActuatorInputs {
-            poses: std::slice::from_ref(&inputs[i]),
-            extra: None,
-            t_common_base: std::slice::from_ref(&bases[i]),
-        })
-        .collect();
-    predict_multi(model, w, &acts).unwrap()[0]
-}
-
 fn close(a: &Wrench, b: &Wrench, rel: f64) -> bool {
     a.iter()
         .zip(b)
         .all(|(x, y)| (x - y).abs() <= rel * (1.0 + y.abs()))
-}
-
-/// Platform poses near rest and servo angles per block of 10 samples (seeded).
-struct Motion {
-    platform: Vec<Pose>,
-    servo: Vec<Vec<f64>>,
-}
-
-fn motion(m: &Mechanism, n: usize, seed: u64) -> Motion {
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
-    let rest = m.rest_platform_pose();
-    let mut servo = Vec::new();
-    let mut block = vec![0.0; 6];
-    let platform = (0..n)
-        .map(|k| {
-            if k.is_multiple_of(10) {
-                block = (0..6).map(|_| rng.random_range(-0.6..0.6)).collect();
-            }
-            servo.push(block.clone());
-            let d = Isometry3::new(
-                Vector3::new(
-                    rng.random_range(-0.003..0.003),
-                    rng.random_range(-0.003..0.003),
-                    rng.random_range(-0.002..0.002),
-                ),
-                Vector3::new(
-                    rng.random_range(-0.05..0.05),
-                    rng.random_range(-0.05..0.05),
-                    rng.random_range(-0.1..0.1),
-                ),
-            );
-            d * rest
-        })
-        .collect();
-    Motion { platform, servo }
-}
-
-/// Weights unlike the ensemble mean, as an adapted wrist would have.
-fn skewed_weights(model: &LeapModel, phase: f64) -> MultiEnsembleWeights {
-    let mut w = MultiEnsembleWeights::uniform(model, 6).unwrap();
-    for (a, e) in w.actuators.iter_mut().enumerate() {
-        let k = e.members as f64;
-        for (i, r) in e.weights.iter_mut().enumerate() {
-            for (c, v) in r.iter_mut().enumerate() {
-                *v = (1.0 + 0.8 * (phase + 1.3 * a as f64 + 0.7 * i as f64 + 0.4 * c as f64).sin())
-                    / k;
-            }
-        }
-    }
-    w
-}
-
-fn gravity_orientation(k: usize) -> UnitQuaternion<f64> {
-    // The arm holds the wrist four ways, 20 samples each (REP 103: world z up).
-    match (k / 20) % 4 {
-        0 => UnitQuaternion::identity(),
-        1 => UnitQuaternion::from_euler_angles(0.6, 0.0, 0.0),
-        2 => UnitQuaternion::from_euler_angles(0.0, -0.6, 0.0),
-        _ => UnitQuaternion::from_euler_angles(-0.4, 0.4, 0.0),
-    }
-}
-
-fn payload() -> PayloadConfig {
-    PayloadConfig {
-        name: "m200".into(),
-        payload: PointMass {
-            mass_kg: 0.2,
-            com_in_platform_m: [0.004, -0.002, 0.03],
-        },
-        platform: None,
-        min_orientation_change_rad: None,
-        gravity_frame: "world".into(),
-        service: None,
-    }
 }
 
 #[test]
@@ -456,25 +361,35 @@ gravity_frame = "world"
     let stamp_of = |k: usize| Time::from_secs_f64(1000.0 + k as f64 * 0.005);
     // Sample k: the servo block of k+1 (stamped at its first sample, so the node keeps
     // using block k's until then), then the tag detection and the arm's pose, together.
+    let publish_servo = |j: usize| {
+        let mut names: Vec<String> = JOINTS.iter().rev().map(|s| s.to_string()).collect();
+        names.insert(2, "gripper".into());
+        let mut pos: Vec<f64> = mo.servo[j].iter().rev().copied().collect();
+        pos.insert(2, 9.0);
+        pub_js
+            .publish(JointState {
+                header: Header {
+                    stamp: stamp_of(j),
+                    frame_id: String::new(),
+                },
+                name: names,
+                position: pos,
+                velocity: Vec::new(),
+                effort: Vec::new(),
+            })
+            .unwrap();
+    };
+    // The next servo block after `k`, its JointState sent well before its first pose.
+    let at_block = |k: usize| {
+        let b = (k / 10 + 1) * 10;
+        publish_servo(b);
+        std::thread::sleep(Duration::from_millis(50));
+        b
+    };
     let publish = |k: usize, with_ft: Option<&MultiEnsembleWeights>| {
         if k.is_multiple_of(10) {
             for j in [k, k + 10] {
-                let mut names: Vec<String> = JOINTS.iter().rev().map(|s| s.to_string()).collect();
-                names.insert(2, "gripper".into());
-                let mut pos: Vec<f64> = mo.servo[j].iter().rev().copied().collect();
-                pos.insert(2, 9.0);
-                pub_js
-                    .publish(JointState {
-                        header: Header {
-                            stamp: stamp_of(j),
-                            frame_id: String::new(),
-                        },
-                        name: names,
-                        position: pos,
-                        velocity: Vec::new(),
-                        effort: Vec::new(),
-                    })
-                    .unwrap();
+                publish_servo(j);
             }
         }
         let t_camera_tag = t_base_camera.inverse() * mo.platform[k] * t_platform_tag;
@@ -570,7 +485,7 @@ gravity_frame = "world"
     }
     std::thread::sleep(Duration::from_millis(300));
     drain(&mut got);
-    next = (next / 10 + 1) * 10;
+    next = at_block(next);
     got.clear();
     for s in &sub_shares {
         while let Ok(Some(_)) = s.take() {}
@@ -642,7 +557,7 @@ gravity_frame = "world"
         }
     };
     let (r, k) = call(&ft_client, next, Some(&w_true));
-    next = (k / 10 + 1) * 10;
+    next = at_block(k);
     assert!(r.success, "F/T adaptation failed: {}", r.message);
     let doc: serde_json::Value = serde_json::from_str(&r.message).unwrap();
     assert_eq!(doc["reference"], "force/torque sensor", "{doc}");
@@ -674,7 +589,7 @@ gravity_frame = "world"
 
     // Phase 3: the payload's Trigger service; gravity from world -> wrist_base on /tf.
     let (r, k) = call(&payload_client, next, None);
-    next = (k / 10 + 1) * 10;
+    next = at_block(k);
     assert!(r.success, "payload adaptation failed: {}", r.message);
     let doc: serde_json::Value = serde_json::from_str(&r.message).unwrap();
     assert_eq!(doc["payload"], "m200", "{doc}");
