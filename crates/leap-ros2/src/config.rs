@@ -1,9 +1,10 @@
 //! Node parameters, read from a TOML file (see the crate docs for an example).
 //!
-//! One node serves a list of actuators so that a mechanism of several HSAs (a
-//! six-HSA wrist) runs in one process: each actuator has its own pose source,
-//! output topic and weights; with more than one, their wrenches are also summed
-//! in a common frame using each base's fixed transform.
+//! One node serves either a list of independent actuators (each with its own pose
+//! source, output topic and weights; with more than one, their wrenches are also
+//! summed in a common frame using each base's fixed transform), or, with `[wrist]`,
+//! one parallel mechanism whose HSAs share a base F/T frame and one set of
+//! per-actuator weights ([`WristConfig`], served by [`crate::wrist`]).
 
 use crate::error::NodeError;
 use crate::names;
