@@ -369,6 +369,7 @@ pub fn run_wrist_study(
     let t = Instant::now();
     progress.start_phase("wrist adaptation", configs.len() as u64);
     let mut adaptations = Vec::new();
+    let mut windows = Vec::new();
     let mut compute_s = Vec::new();
     for i in 0..configs.len() {
         let (inputs, wrenches) = measured(&m, &recs[2 * i]);
@@ -383,6 +384,7 @@ pub fn run_wrist_study(
             .with_context(|| format!("adapting to configuration '{}'", configs[i].name))?;
         compute_s.push(a.timings.ensemble_forward_s + a.timings.solve_s);
         adaptations.push(a);
+        windows.push(idx);
         progress.advance(1);
     }
     progress.finish_phase();
@@ -428,6 +430,20 @@ pub fn run_wrist_study(
     let red_nmse = reduction(&nmse);
     let red_force = reduction(&force);
     let red_torque = reduction(&torque);
+
+    // 3b. Why the matrix has (or lacks) a diagonal: see `diagnostics`.
+    let t = Instant::now();
+    let diagnostics = diagnostics(
+        model,
+        &m,
+        &specs,
+        &recs,
+        &windows,
+        &adaptations,
+        &test_members,
+    )
+    .context("wrist study diagnostics")?;
+    let diagnostics_s = t.elapsed().as_secs_f64();
 
     // 4. Payload adaptation on one configuration.
     let t = Instant::now();
@@ -552,11 +568,181 @@ pub fn run_wrist_study(
                           "on_held_out_payload_poses": {"force_error_n": un_on_held[0], "torque_error_nm": un_on_held[1], "normalised_mse": un_on_held[2]}},
         },
         "range_of_motion": rom,
+        "diagnostics": diagnostics,
         "settings": s,
         "load_reductions": load_reductions,
         "recordings_redrawn": redrawn,
         "heatmap": png,
-        "timings_s": {"recording": recording_s, "adaptation": adapt_s, "evaluation": eval_s, "payload": payload_s, "total": t_all.elapsed().as_secs_f64()},
+        "timings_s": {"recording": recording_s, "adaptation": adapt_s, "evaluation": eval_s, "diagnostics": diagnostics_s, "payload": payload_s, "total": t_all.elapsed().as_secs_f64()},
+    }))
+}
+
+/// Per-component normalised MSE: `MSE_c / Var_c` of the truth.
+fn nmse_components(pred: &[Wrench], truth: &[Wrench]) -> [f64; 6] {
+    let mse = leap_method::mse_per_component(pred, truth);
+    let n = truth.len().max(1) as f64;
+    std::array::from_fn(|c| {
+        let mu = truth.iter().map(|w| w[c]).sum::<f64>() / n;
+        let var = truth.iter().map(|w| (w[c] - mu).powi(2)).sum::<f64>() / n;
+        mse[c] / var.max(1e-12)
+    })
+}
+
+/// Normalised MSE of `pred` against `truth` with the variance of `scale` (the
+/// measured F/T of the recording the samples come from).
+fn nmse_scaled(pred: &[Wrench], truth: &[Wrench], scale: &[Wrench]) -> f64 {
+    let mse = leap_method::mse_per_component(pred, truth);
+    let n = scale.len().max(1) as f64;
+    (0..6)
+        .map(|c| {
+            let mu = scale.iter().map(|w| w[c]).sum::<f64>() / n;
+            let var = scale.iter().map(|w| (w[c] - mu).powi(2)).sum::<f64>() / n;
+            mse[c] / var.max(1e-12)
+        })
+        .sum::<f64>()
+        / 6.0
+}
+
+/// Every `TWIN_STRIDE`-th test sample is evaluated on the twins (cost).
+const TWIN_STRIDE: usize = 5;
+
+/// Measurements that explain the error matrix, all in the matrix's unit (normalised
+/// MSE against the measured F/T of the recording evaluated; 1 = as good as its mean):
+/// - `twin_at_true_pose`: configuration j's own twin (quasi-static HSA wrenches summed
+///   on the base) at the true platform pose and servo angles of its test recording: the
+///   F/T noise floor (the recordings are quasi-static equilibria).
+/// - `twin_at_measured_pose`: the same twin fed the camera's platform pose and the servo
+///   feedback: a perfect model of the configuration given what the sensors report
+///   (`..._true_servo`, `twin_at_true_pose_measured_servo`: one noise source at a time).
+/// - `twin_separation[i][j]`: configuration i's twin against configuration j's at the
+///   true poses of j's test recording: how much the damages change the base wrench at
+///   the same pose.
+/// - `window_in_sample`, `adapt_recording_held_out`: the diagonal weights on their own
+///   6000-sample window and on the adaptation recording's samples outside it.
+/// - `test_in_sample`: weights fitted on the test recording itself and evaluated on it
+///   (the model class's floor on that data).
+/// - `plain_least_squares_diagonal`: the diagonal with the paper's plain least squares
+///   (no blocked cross-validation) on the same windows.
+/// - `diagonal_per_component`: the diagonal's normalised MSE per component fx..tz.
+#[allow(clippy::too_many_arguments)]
+fn diagnostics(
+    model: &LeapModel,
+    m: &Mechanism,
+    specs: &[WristSpec],
+    recs: &[WristRecording],
+    windows: &[Vec<usize>],
+    adaptations: &[MultiAdaptation],
+    test_members: &[(Vec<f32>, Vec<Wrench>)],
+) -> Result<Value> {
+    let n_cfg = specs.len();
+    let twins: Vec<WristModel> = specs
+        .par_iter()
+        .map(WristModel::build)
+        .collect::<Result<_, _>>()?;
+    let mut at_true = Vec::new();
+    let mut at_measured = Vec::new();
+    let mut camera_only = Vec::new();
+    let mut servo_only = Vec::new();
+    let mut separation = vec![vec![0.0; n_cfg]; n_cfg];
+    for j in 0..n_cfg {
+        let r = &recs[2 * j + 1];
+        let idx: Vec<usize> = (0..r.len()).step_by(TWIN_STRIDE).collect();
+        let scale: Vec<Wrench> = idx.iter().map(|&k| r.base_wrench_measured[k]).collect();
+        let per_twin: Vec<Vec<Wrench>> = twins
+            .par_iter()
+            .map(|tw| {
+                idx.iter()
+                    .map(|&k| tw.hsa_base_wrench(&r.t_base_platform_true[k], &r.servo_true_rad[k]))
+                    .collect()
+            })
+            .collect();
+        // (camera pose, servo feedback), then one of them at a time.
+        let twin_at = |camera: bool, servo: bool| -> Vec<Wrench> {
+            idx.par_iter()
+                .map(|&k| {
+                    let p = if camera {
+                        &r.t_base_platform_measured[k]
+                    } else {
+                        &r.t_base_platform_true[k]
+                    };
+                    let sv = if servo {
+                        &r.servo_measured_rad[k]
+                    } else {
+                        &r.servo_true_rad[k]
+                    };
+                    twins[j].hsa_base_wrench(p, sv)
+                })
+                .collect()
+        };
+        at_true.push(nmse_scaled(&per_twin[j], &scale, &scale));
+        at_measured.push(nmse_scaled(&twin_at(true, true), &scale, &scale));
+        camera_only.push(nmse_scaled(&twin_at(true, false), &scale, &scale));
+        servo_only.push(nmse_scaled(&twin_at(false, true), &scale, &scale));
+        for i in 0..n_cfg {
+            separation[i][j] = nmse_scaled(&per_twin[i], &per_twin[j], &scale);
+        }
+    }
+    let mut in_window = Vec::new();
+    let mut held_out = Vec::new();
+    let mut test_self = Vec::new();
+    let mut plain = Vec::new();
+    let mut per_component = Vec::new();
+    for i in 0..n_cfg {
+        let (inputs, wrenches) = measured(m, &recs[2 * i]);
+        let members = carried_member_outputs(model, &inputs.actuators())?;
+        let pred = combine_carried(&members, wrenches.len(), &adaptations[i].weights)?;
+        let mut inside = vec![false; wrenches.len()];
+        for &k in &windows[i] {
+            inside[k] = true;
+        }
+        let pick = |want: bool, v: &[Wrench]| -> Vec<Wrench> {
+            v.iter()
+                .zip(&inside)
+                .filter(|(_, &w)| w == want)
+                .map(|(x, _)| *x)
+                .collect()
+        };
+        in_window.push(normalised_mse(&pick(true, &pred), &pick(true, &wrenches)));
+        held_out.push(normalised_mse(&pick(false, &pred), &pick(false, &wrenches)));
+        // Plain least squares on the same window.
+        let win = inputs.select(&windows[i]);
+        let target: Vec<Wrench> = windows[i].iter().map(|&k| wrenches[k]).collect();
+        let acts = win.actuators();
+        let a = adapt_multi(
+            model,
+            &MultiWindow {
+                actuators: &acts,
+                wrenches: &target,
+            },
+            &AdaptConfig {
+                blocked_cv_folds: 0,
+                ..AdaptConfig::default()
+            },
+        )?;
+        let (tm, truth) = &test_members[i];
+        plain.push(errors(tm, truth, &a.weights)?[2]);
+        per_component.push(nmse_components(
+            &combine_carried(tm, truth.len(), &adaptations[i].weights)?,
+            truth,
+        ));
+        // The test recording fitted on itself.
+        let (tin, _) = measured(m, &recs[2 * i + 1]);
+        let a = adapt_on(model, &tin, truth)?;
+        test_self.push(errors(tm, truth, &a.weights)?[2]);
+    }
+    Ok(json!({
+        "definition": "normalised MSE (mean over fx..tz of MSE / variance of the measured F/T of the recording evaluated), as error_matrix; see the doc comment of demo::wrist::diagnostics and docs/wrist-leap.md",
+        "twin_at_true_pose": at_true,
+        "twin_at_measured_pose": at_measured,
+        "twin_at_measured_pose_true_servo": camera_only,
+        "twin_at_true_pose_measured_servo": servo_only,
+        "twin_separation": separation,
+        "twin_stride": TWIN_STRIDE,
+        "window_in_sample": in_window,
+        "adapt_recording_held_out": held_out,
+        "test_in_sample": test_self,
+        "plain_least_squares_diagonal": plain,
+        "diagonal_per_component": per_component,
     }))
 }
 
