@@ -142,12 +142,12 @@ pub fn measure_kz(model: &HsaModel, twist: f64, twist_free: bool) -> f64 {
             )
         };
         if !twist_free {
-            return model.wrench_quasi_static(&pose_at(0.0), 0.0)[2];
+            return model.wrench_quasi_static_near(&pose_at(0.0), 0.0, twist)[2];
         }
         // Newton on the axial torque, held at its value in the rest pose
         // (the holding torque of the twisted HSA), finite-difference slope
-        let hold = model.wrench_quasi_static(&rest, 0.0)[5];
-        let tz = |dth: f64| model.wrench_quasi_static(&pose_at(dth), 0.0)[5] - hold;
+        let hold = model.wrench_quasi_static_near(&rest, 0.0, twist)[5];
+        let tz = |dth: f64| model.wrench_quasi_static_near(&pose_at(dth), 0.0, twist)[5] - hold;
         let mut th = 0.0;
         for _ in 0..12 {
             let h = 1e-4;
@@ -162,7 +162,7 @@ pub fn measure_kz(model: &HsaModel, twist: f64, twist_free: bool) -> f64 {
                 break;
             }
         }
-        model.wrench_quasi_static(&pose_at(th), 0.0)[2]
+        model.wrench_quasi_static_near(&pose_at(th), 0.0, twist)[2]
     };
     (fz_at(MEASURE_STROKE_M) - fz_at(-MEASURE_STROKE_M)) / (2.0 * MEASURE_STROKE_M)
 }

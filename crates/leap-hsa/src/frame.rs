@@ -18,7 +18,7 @@
 
 use nalgebra::{Matrix3, Matrix6, SMatrix, Vector3, Vector6};
 
-use crate::lattice::{Lattice, Member, NodeRole, Section, POISSON};
+use crate::lattice::{Lattice, Link, Member, NodeRole, Section, POISSON};
 
 pub type Matrix12 = SMatrix<f64, 12, 12>;
 type Matrix18 = SMatrix<f64, 18, 18>;
@@ -99,12 +99,25 @@ fn to_global(k_local: &Matrix12, lam: &Matrix3<f64>) -> Matrix12 {
     t.transpose() * k_local * t
 }
 
+/// A member whose hinge chain could not be condensed (its inner node's
+/// stiffness is not positive definite: a zero or negative section).
+#[derive(Clone, Debug, PartialEq)]
+pub struct MemberError {
+    pub link: Link,
+}
+
 /// Global 12x12 stiffness of a member between its nodes (hinge condensed in).
-pub fn member_stiffness(m: &Member, xa: &Vector3<f64>, xb: &Vector3<f64>) -> Matrix12 {
+/// A hinge chain that cannot be condensed is an error, never a zero matrix:
+/// a silently missing member would look like damage.
+pub fn member_stiffness(
+    m: &Member,
+    xa: &Vector3<f64>,
+    xb: &Vector3<f64>,
+) -> Result<Matrix12, MemberError> {
     let lam = local_axes(xa, xb);
     let l = (xb - xa).norm();
     match m.hinge {
-        None => to_global(&beam_local(&m.section, l), &lam),
+        None => Ok(to_global(&beam_local(&m.section, l), &lam)),
         Some((at_a, hinge)) => {
             // chain: node a -- hinge -- c -- beam -- node b (or mirrored).
             let lh = hinge.length.min(0.3 * l);
@@ -126,9 +139,9 @@ pub fn member_stiffness(m: &Member, xa: &Vector3<f64>, xb: &Vector3<f64>) -> Mat
             let kcc_inv = kcc
                 .cholesky()
                 .map(|ch| ch.inverse())
-                .unwrap_or_else(Matrix6::zeros);
+                .ok_or(MemberError { link: m.link })?;
             let red = kee - kec * kcc_inv * kec.transpose();
-            0.5 * (red + red.transpose())
+            Ok(0.5 * (red + red.transpose()))
         }
     }
 }
@@ -184,7 +197,7 @@ impl Assembled {
     }
 }
 
-pub fn assemble(lat: &Lattice) -> Assembled {
+pub fn assemble(lat: &Lattice) -> Result<Assembled, MemberError> {
     // Nodes without members drop out (a cut can leave a ring node alone).
     let mut used = vec![false; lat.nodes.len()];
     for m in &lat.members {
@@ -221,7 +234,7 @@ pub fn assemble(lat: &Lattice) -> Assembled {
     let n = n_int + 6;
     let mut k = vec![0.0; n * n];
     for m in &lat.members {
-        let ke = member_stiffness(m, &lat.nodes[m.a], &lat.nodes[m.b]);
+        let ke = member_stiffness(m, &lat.nodes[m.a], &lat.nodes[m.b])?;
         let ends = [m.a, m.b];
         for (bi, &ni) in ends.iter().enumerate() {
             for (bj, &nj) in ends.iter().enumerate() {
@@ -230,11 +243,11 @@ pub fn assemble(lat: &Lattice) -> Assembled {
             }
         }
     }
-    Assembled {
+    Ok(Assembled {
         n_interior: n_int,
         k,
         slots: idx,
-    }
+    })
 }
 
 fn scatter(k: &mut [f64], n: usize, n_int: usize, si: &Slot, sj: &Slot, blk: &Matrix6<f64>) {
@@ -314,7 +327,7 @@ pub fn condense(asm: &Assembled) -> Result<Matrix6<f64>, (usize, f64)> {
 /// nodes, torque about the base origin). Independent of `condense`; used to
 /// check the condensation and equilibrium in tests.
 pub fn base_reaction(lat: &Lattice, delta: &Vector6<f64>) -> Option<Vector6<f64>> {
-    let asm = assemble(lat);
+    let asm = assemble(lat).ok()?;
     let n = asm.dim();
     let ni = asm.n_interior;
     let kii = nalgebra::DMatrix::from_fn(ni, ni, |r, c| asm.k[r * n + c]);
@@ -331,7 +344,7 @@ pub fn base_reaction(lat: &Lattice, delta: &Vector6<f64>) -> Option<Vector6<f64>
     };
     let mut w = Vector6::zeros();
     for m in &lat.members {
-        let ke = member_stiffness(m, &lat.nodes[m.a], &lat.nodes[m.b]);
+        let ke = member_stiffness(m, &lat.nodes[m.a], &lat.nodes[m.b]).ok()?;
         let mut ue = nalgebra::SVector::<f64, 12>::zeros();
         ue.fixed_rows_mut::<6>(0).copy_from(&node_u(m.a));
         ue.fixed_rows_mut::<6>(6).copy_from(&node_u(m.b));

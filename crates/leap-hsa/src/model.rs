@@ -18,8 +18,14 @@
 //!
 //! For a pose, the lattice twist `theta` is the twist of the top about the
 //! axis (swing-twist decomposition), minus the servo angle. A pose cannot tell
-//! `theta` from `theta + 360 deg`; the branch whose rest length is nearest the
-//! pose's height is taken. The elastic external load on the top is then
+//! `theta` from `theta + 360 deg`. A caller that knows the twist (a recording
+//! follows a continuous trajectory) names it (`*_near`); for a pose alone the
+//! reading of least elastic energy (path energy plus the linear energy of the
+//! deviation) is taken, and [`HsaModel::check_pose`] rejects the pose when the
+//! reading a turn away needs less than [`AMBIGUITY_ENERGY_MARGIN`] more energy:
+//! such a pose is genuinely ambiguous. Beyond the grid the twist acts once,
+//! through the holding torque extrapolated with the end path stiffness.
+//! The elastic external load on the top is then
 //! `G = K(theta) delta + [0 0 0 0 0 tau_hold(theta)]`, with `delta` the 6-D
 //! deviation (translation, rotation vector) of the top from `rest_pose(theta)`.
 //! This is exactly the linear frame model for small motions about the relaxed
@@ -35,9 +41,14 @@
 //!   bending block softens by `1 - 0.9 P/P_cr` (P-delta), stiffening mildly in
 //!   tension (`1 + 0.3 T/P_cr`, at most 1.5x): phenomenological, symmetric.
 //! * Viscoelasticity: a Prony series of polypropylene with three internal
-//!   states ([`PRONY_TAU_S`], [`PRONY_FRACTION`]) on the whole wrench, updated
-//!   by the exact exponential integrator for a piecewise-linear input; the
-//!   quasi-static wrench is the fully relaxed one.
+//!   states ([`PRONY_TAU_S`], [`PRONY_FRACTION`]) on the internal force state,
+//!   the load on the top cap (lattice frame, about the top point), updated by
+//!   the exact exponential integrator for a piecewise-linear input, and only
+//!   then moved to the base with the current moment arm (a moment-arm change
+//!   at constant force does not relax); the quasi-static wrench is the fully
+//!   relaxed one.
+//! * Failures are errors: a hinge chain or a non-twist block that cannot be
+//!   factorised is [`HsaError::Factorisation`], never a zero matrix.
 //!
 //! # Wrench convention
 //! The returned wrench is what the HSA exerts on its base: the external load
@@ -69,6 +80,14 @@ const BUCKLE_ONSET: f64 = 0.6;
 
 /// Table resolution [deg].
 const TABLE_STEP_DEG: f64 = 1.0;
+/// How far past the ends of the grid a reading of the twist may lie [rad]
+/// (the twist there acts through the holding torque, extrapolated with the
+/// end path stiffness).
+const BEYOND_GRID_RAD: f64 = 0.5;
+/// A pose is on an ambiguous branch when its second-best reading of the twist
+/// (a turn away) needs less than this much more elastic energy, relative to
+/// the best reading: neither state is then clearly the one the lattice is in.
+pub const AMBIGUITY_ENERGY_MARGIN: f64 = 0.5;
 
 /// One row of the fine twist table.
 #[derive(Clone, Copy, Debug)]
@@ -77,6 +96,9 @@ struct Row {
     /// rest position of the top and tilt (rx, ry) of its frame, lattice frame
     rest: [f64; 5],
     hold_torque: f64,
+    /// Elastic energy stored along the rest path from twist 0 [J]
+    /// (the integral of the holding torque over twist).
+    path_energy: f64,
     p_cr: f64,
 }
 
@@ -110,12 +132,64 @@ pub struct GridPoint {
     pub p_cr: f64,
 }
 
-/// Viscoelastic memory of one HSA (Prony internal states).
+/// Viscoelastic memory of one HSA (Prony internal states). The states hold
+/// the internal force of the material: the load on the top cap, lattice
+/// frame, about the top point, before it is moved to the base, so that a
+/// change of moment arm at constant force does not relax.
 #[derive(Clone, Debug, Default)]
 pub struct HsaState {
     started: bool,
     last_eq: Vector6<f64>,
     internal: [Vector6<f64>; 3],
+}
+
+/// One reading of a pose: a lattice twist (one branch of the turn the pose
+/// shows) and what the lattice does there.
+#[derive(Clone, Copy, Debug)]
+struct Reading {
+    /// Signed lattice twist [rad].
+    theta: f64,
+    /// Quasi-static external load on the top, lattice frame, about the top point.
+    g_top: Vector6<f64>,
+    /// Elastic energy of the reading [J] (linear, about the rest path).
+    energy_j: f64,
+}
+
+/// A pose moved into the lattice frame (the base end turned by the servo).
+#[derive(Clone, Copy, Debug)]
+struct LatticePose {
+    p_lat: Vector3<f64>,
+    q_lat: UnitQuaternion<f64>,
+    /// sin and cos of the servo angle.
+    sin_cos: (f64, f64),
+}
+
+impl LatticePose {
+    fn of(top_in_base: &Isometry3<f64>, servo_rad: f64) -> LatticePose {
+        let (s, c) = servo_rad.sin_cos();
+        let p = top_in_base.translation.vector;
+        LatticePose {
+            p_lat: Vector3::new(c * p.x + s * p.y, -s * p.x + c * p.y, p.z),
+            q_lat: rot_z(-servo_rad) * top_in_base.rotation,
+            sin_cos: (s, c),
+        }
+    }
+
+    /// The wrench on the base from the load `g` on the top (lattice frame,
+    /// about the top point): moved to the base origin, base frame.
+    fn to_base(&self, g: &Vector6<f64>) -> Vector6<f64> {
+        let (s, c) = self.sin_cos;
+        let f = Vector3::new(g[0], g[1], g[2]);
+        let t = Vector3::new(g[3], g[4], g[5]) + self.p_lat.cross(&f);
+        Vector6::new(
+            c * f.x - s * f.y,
+            s * f.x + c * f.y,
+            f.z,
+            c * t.x - s * t.y,
+            s * t.x + c * t.y,
+            t.z,
+        )
+    }
 }
 
 /// Condensed stiffness of `spec` at one signed lattice twist, with given
@@ -128,7 +202,11 @@ pub fn condensed_at(
 ) -> Result<(Matrix6<f64>, f64), HsaError> {
     let twist_h = twist_rad * spec.handedness.sign();
     let lat = lattice::build_lattice(spec, dev, twist_h, params);
-    let asm = frame::assemble(&lat);
+    let asm = frame::assemble(&lat).map_err(|e| HsaError::Factorisation {
+        damage: spec.damage.to_string(),
+        twist_deg: twist_rad.to_degrees(),
+        what: format!("the hinge chain of link {:?}", e.link),
+    })?;
     let k = frame::condense(&asm).map_err(|(pivot, value)| HsaError::Singular {
         damage: spec.damage.to_string(),
         twist_deg: twist_rad.to_degrees(),
@@ -159,16 +237,16 @@ pub fn kz_twist_clamped(k: &Matrix6<f64>) -> f64 {
     k[(2, 2)]
 }
 
-fn mechanism_of(k: &Matrix6<f64>) -> ([f64; 5], f64) {
+/// Mechanism direction and path stiffness of a condensed stiffness; `None`
+/// when the five non-twist DOF are not positive definite (never zeros: a
+/// zero mechanism would silently pin the rest path).
+fn mechanism_of(k: &Matrix6<f64>) -> Option<([f64; 5], f64)> {
     let idx = [0usize, 1, 2, 3, 4];
     let krr = nalgebra::Matrix5::from_fn(|r, c| k[(idx[r], idx[c])]);
     let krt = nalgebra::Vector5::from_fn(|r, _| k[(idx[r], 5)]);
-    let m = krr
-        .cholesky()
-        .map(|ch| -ch.solve(&krt))
-        .unwrap_or_else(nalgebra::Vector5::zeros);
+    let m = -krr.cholesky()?.solve(&krt);
     let kp = k[(5, 5)] + krt.dot(&m);
-    ([m[0], m[1], m[2], m[3], m[4]], kp)
+    Some(([m[0], m[1], m[2], m[3], m[4]], kp))
 }
 
 fn euler_load(k: &Matrix6<f64>, length: f64) -> f64 {
@@ -248,7 +326,12 @@ impl HsaModel {
             };
             let twist = th_deg.to_radians();
             let (k, len) = condensed_at(spec, &dev, twist, params)?;
-            let (mechanism, path_stiffness) = mechanism_of(&k);
+            let (mechanism, path_stiffness) =
+                mechanism_of(&k).ok_or_else(|| HsaError::Factorisation {
+                    damage: spec.damage.to_string(),
+                    twist_deg: th_deg,
+                    what: "the stiffness of the five non-twist DOF (mechanism direction)".into(),
+                })?;
             let p_cr = euler_load(&k, len);
             grid.push(GridPoint {
                 twist_rad: twist,
@@ -283,6 +366,7 @@ impl HsaModel {
                 k,
                 rest: [0.0; 5],
                 hold_torque: 0.0,
+                path_energy: 0.0,
                 p_cr: at(&pcr, theta).max(1e-6),
             });
         }
@@ -336,6 +420,17 @@ impl HsaModel {
             }
             set(&mut rows[i], &acc);
         }
+        // energy along the path: trapezoid of the holding torque from twist 0
+        for i in (i0 + 1)..n_rows {
+            let e = rows[i - 1].path_energy
+                + 0.5 * step * (rows[i - 1].hold_torque + rows[i].hold_torque);
+            rows[i].path_energy = e;
+        }
+        for i in (0..i0).rev() {
+            let e = rows[i + 1].path_energy
+                - 0.5 * step * (rows[i + 1].hold_torque + rows[i].hold_torque);
+            rows[i].path_energy = e;
+        }
         let total: f64 = PRONY_FRACTION.iter().sum();
         let mut prony_ratio = [0.0; 3];
         for (r, g) in prony_ratio.iter_mut().zip(PRONY_FRACTION) {
@@ -381,34 +476,154 @@ impl HsaModel {
             k: a.k + (b.k - a.k) * t,
             rest,
             hold_torque: a.hold_torque + t * (b.hold_torque - a.hold_torque),
+            path_energy: a.path_energy + t * (b.path_energy - a.path_energy),
             p_cr: a.p_cr + t * (b.p_cr - a.p_cr),
         }
     }
 
-    /// Lattice twist of a pose in the servo-rotated lattice frame, choosing
-    /// the branch (mod one turn) whose rest length is nearest the pose's height.
-    fn lattice_twist(&self, q_lat: &UnitQuaternion<f64>, z: f64) -> f64 {
-        let base = twist_about_z(q_lat);
+    /// Holding torque and path energy at any twist: inside the grid from the
+    /// table, beyond it extrapolated with the end path stiffness (the twist
+    /// past the grid counts once, here, and nowhere else).
+    fn hold_and_energy(&self, theta: f64) -> (f64, f64) {
         let (lo, hi) = self.theta_range();
-        let two_pi = 2.0 * std::f64::consts::PI;
-        let mut best = base;
-        let mut best_err = f64::INFINITY;
-        for n in -2..=2 {
-            let th = base + two_pi * n as f64;
-            if th < lo - 0.5 || th > hi + 0.5 {
-                continue;
-            }
-            let err = (z - self.rest_length_m(th)).abs()
-                + (th - th.clamp(lo, hi)).abs() * lattice::REST_LENGTH_M; // outside the grid: penalise
-            if err < best_err {
-                best_err = err;
-                best = th;
-            }
-        }
-        best
+        let tc = theta.clamp(lo, hi);
+        let row = self.row_at(tc);
+        let n = self.rows.len();
+        let kp = if theta > hi {
+            (self.rows[n - 1].hold_torque - self.rows[n - 2].hold_torque) / self.step
+        } else if theta < lo {
+            (self.rows[1].hold_torque - self.rows[0].hold_torque) / self.step
+        } else {
+            0.0
+        };
+        let d = theta - tc;
+        (
+            row.hold_torque + kp * d,
+            row.path_energy + row.hold_torque * d + 0.5 * kp * d * d,
+        )
     }
 
+    /// The reading of a pose on lattice twist `theta` (any branch).
+    fn read_at(&self, lp: &LatticePose, theta: f64) -> Reading {
+        let (lo, hi) = self.theta_range();
+        let row = self.row_at(theta.clamp(lo, hi));
+        // rest pose at theta itself (length extrapolated past the grid)
+        let r0 = UnitQuaternion::from_scaled_axis(Vector3::new(row.rest[3], row.rest[4], 0.0))
+            * rot_z(theta);
+        let dp = lp.p_lat - Vector3::new(row.rest[0], row.rest[1], self.rest_length_m(theta));
+        let dw = (lp.q_lat * r0.inverse()).scaled_axis();
+        let delta = Vector6::new(dp.x, dp.y, dp.z, dw.x, dw.y, dw.z);
+        let (hold, path_energy) = self.hold_and_energy(theta);
+        let mut g_top = self.elastic_load(&row, &delta);
+        g_top[5] += hold;
+        let energy_j = path_energy + hold * delta[5] + 0.5 * delta.dot(&(row.k * delta));
+        Reading {
+            theta,
+            g_top,
+            energy_j,
+        }
+    }
+
+    /// Every reading of the pose's turn whose twist lies on the grid (or
+    /// just past it), lowest energy first.
+    fn readings(&self, lp: &LatticePose) -> Vec<Reading> {
+        let base = twist_about_z(&lp.q_lat);
+        let (lo, hi) = self.theta_range();
+        let two_pi = 2.0 * std::f64::consts::PI;
+        let mut out: Vec<Reading> = (-2..=2)
+            .map(|n| base + two_pi * n as f64)
+            .filter(|th| *th >= lo - BEYOND_GRID_RAD && *th <= hi + BEYOND_GRID_RAD)
+            .map(|th| self.read_at(lp, th))
+            .collect();
+        out.sort_by(|a, b| a.energy_j.total_cmp(&b.energy_j));
+        out
+    }
+
+    /// The reading of least elastic energy; with `check`, an error when the
+    /// next reading a turn away is nearly as low (an ambiguous branch) or
+    /// when no reading lies on the grid.
+    fn best_reading(&self, lp: &LatticePose, check: bool) -> Result<Reading, HsaError> {
+        let r = self.readings(lp);
+        let Some(best) = r.first().copied() else {
+            let (lo, hi) = self.theta_range();
+            return Err(HsaError::OutOfRange {
+                quantity: "lattice twist [rad]".into(),
+                value: twist_about_z(&lp.q_lat),
+                min: lo - BEYOND_GRID_RAD,
+                max: hi + BEYOND_GRID_RAD,
+            });
+        };
+        if check {
+            if let Some(next) = r.get(1) {
+                if next.energy_j - best.energy_j < AMBIGUITY_ENERGY_MARGIN * best.energy_j {
+                    return Err(HsaError::AmbiguousTwist {
+                        twist_a_deg: best.theta.to_degrees(),
+                        energy_a_mj: best.energy_j * 1e3,
+                        twist_b_deg: next.theta.to_degrees(),
+                        energy_b_mj: next.energy_j * 1e3,
+                    });
+                }
+            }
+        }
+        Ok(best)
+    }
+
+    /// The reading on the branch nearest a known lattice twist (a trajectory
+    /// knows its twist; a pose alone does not).
+    fn reading_near(&self, lp: &LatticePose, twist_hint_rad: f64) -> Reading {
+        let base = twist_about_z(&lp.q_lat);
+        let two_pi = 2.0 * std::f64::consts::PI;
+        let n = ((twist_hint_rad - base) / two_pi).round();
+        self.read_at(lp, base + two_pi * n)
+    }
+
+    /// Lattice twist [rad] the model reads for a pose alone: the branch of
+    /// least elastic energy; an error on an ambiguous branch.
+    pub fn lattice_twist_of(
+        &self,
+        top_in_base: &Isometry3<f64>,
+        servo_rad: f64,
+    ) -> Result<f64, HsaError> {
+        self.best_reading(&LatticePose::of(top_in_base, servo_rad), true)
+            .map(|r| r.theta)
+    }
+
+    /// Check a pose alone: finite, inside the lattice's physical range, and
+    /// on a twist branch the model can tell (see [`AMBIGUITY_ENERGY_MARGIN`]).
     pub fn check_pose(&self, top_in_base: &Isometry3<f64>, servo_rad: f64) -> Result<(), HsaError> {
+        self.check_pose_ranges(top_in_base, servo_rad)?;
+        self.best_reading(&LatticePose::of(top_in_base, servo_rad), true)
+            .map(|_| ())
+    }
+
+    /// Check a pose whose lattice twist is known (near `twist_hint_rad`, as a
+    /// continuous trajectory knows it): the ranges, and the twist on the grid.
+    pub fn check_pose_near(
+        &self,
+        top_in_base: &Isometry3<f64>,
+        servo_rad: f64,
+        twist_hint_rad: f64,
+    ) -> Result<(), HsaError> {
+        self.check_pose_ranges(top_in_base, servo_rad)?;
+        let r = self.reading_near(&LatticePose::of(top_in_base, servo_rad), twist_hint_rad);
+        let (lo, hi) = self.theta_range();
+        let (min, max) = (lo - BEYOND_GRID_RAD, hi + BEYOND_GRID_RAD);
+        if !twist_hint_rad.is_finite() || r.theta < min || r.theta > max {
+            return Err(HsaError::OutOfRange {
+                quantity: "lattice twist [rad]".into(),
+                value: r.theta,
+                min,
+                max,
+            });
+        }
+        Ok(())
+    }
+
+    fn check_pose_ranges(
+        &self,
+        top_in_base: &Isometry3<f64>,
+        servo_rad: f64,
+    ) -> Result<(), HsaError> {
         let p = top_in_base.translation.vector;
         let q = top_in_base.rotation.quaternion();
         for (name, v) in [
@@ -465,45 +680,31 @@ impl HsaModel {
         Ok(())
     }
 
-    /// Relaxed (equilibrium) wrench on the base for a pose.
+    /// Relaxed (equilibrium) wrench on the base for a pose alone, on the
+    /// twist branch of least elastic energy ([`HsaModel::check_pose`] says
+    /// whether that branch is unambiguous).
     pub fn wrench_quasi_static(
         &self,
         top_in_base: &Isometry3<f64>,
         servo_rad: f64,
     ) -> Vector6<f64> {
-        // Into the lattice frame (the base end turned by the servo).
-        let (s, c) = servo_rad.sin_cos();
-        let p = top_in_base.translation.vector;
-        let p_lat = Vector3::new(c * p.x + s * p.y, -s * p.x + c * p.y, p.z);
-        let q_lat = rot_z(-servo_rad) * top_in_base.rotation;
-        let theta = self.lattice_twist(&q_lat, p_lat.z);
-        let row = self.row_at(theta);
-        let (lo, hi) = self.theta_range();
-        let theta_c = theta.clamp(lo, hi);
-        // rest pose in lattice frame
-        let r0 = UnitQuaternion::from_scaled_axis(Vector3::new(row.rest[3], row.rest[4], 0.0))
-            * rot_z(theta_c);
-        let dp = p_lat - Vector3::new(row.rest[0], row.rest[1], row.rest[2]);
-        let dw = (q_lat * r0.inverse()).scaled_axis();
-        let delta = Vector6::new(dp.x, dp.y, dp.z, dw.x, dw.y, dw.z);
-        let mut g = self.elastic_load(&row, &delta);
-        g[5] += row.hold_torque;
-        // outside the grid the twist keeps the end stiffness
-        if theta != theta_c {
-            let extra = Vector6::from_iterator((0..6).map(|r| row.k[(r, 5)] * (theta - theta_c)));
-            g += extra;
+        let lp = LatticePose::of(top_in_base, servo_rad);
+        match self.best_reading(&lp, false) {
+            Ok(r) => lp.to_base(&r.g_top),
+            Err(_) => Vector6::repeat(f64::NAN),
         }
-        let f = Vector3::new(g[0], g[1], g[2]);
-        let t = Vector3::new(g[3], g[4], g[5]) + p_lat.cross(&f);
-        // back to the base frame
-        Vector6::new(
-            c * f.x - s * f.y,
-            s * f.x + c * f.y,
-            f.z,
-            c * t.x - s * t.y,
-            s * t.x + c * t.y,
-            t.z,
-        )
+    }
+
+    /// Relaxed wrench on the base for a pose whose lattice twist is near
+    /// `twist_hint_rad` (the branch nearest the hint is taken).
+    pub fn wrench_quasi_static_near(
+        &self,
+        top_in_base: &Isometry3<f64>,
+        servo_rad: f64,
+        twist_hint_rad: f64,
+    ) -> Vector6<f64> {
+        let lp = LatticePose::of(top_in_base, servo_rad);
+        lp.to_base(&self.reading_near(&lp, twist_hint_rad).g_top)
     }
 
     /// External load on the top about its rest point: linear stiffness with
@@ -543,7 +744,7 @@ impl HsaModel {
 
     /// Advance the viscoelastic memory by `dt_s` to the given pose; returns
     /// the wrench on the base. The first call starts from a relaxed state at
-    /// that pose (no history).
+    /// that pose (no history). The twist branch is the one of least energy.
     pub fn step(
         &self,
         s: &mut HsaState,
@@ -551,7 +752,71 @@ impl HsaModel {
         servo_rad: f64,
         dt_s: f64,
     ) -> Vector6<f64> {
-        let eq = self.wrench_quasi_static(top_in_base, servo_rad);
+        let lp = LatticePose::of(top_in_base, servo_rad);
+        match self.best_reading(&lp, false) {
+            Ok(r) => self.relax(s, &lp, &r.g_top, dt_s),
+            Err(_) => Vector6::repeat(f64::NAN),
+        }
+    }
+
+    /// As [`HsaModel::step`], on the twist branch nearest `twist_hint_rad`
+    /// (what a recording knows from its continuous trajectory).
+    pub fn step_near(
+        &self,
+        s: &mut HsaState,
+        top_in_base: &Isometry3<f64>,
+        servo_rad: f64,
+        twist_hint_rad: f64,
+        dt_s: f64,
+    ) -> Vector6<f64> {
+        let lp = LatticePose::of(top_in_base, servo_rad);
+        let r = self.reading_near(&lp, twist_hint_rad);
+        self.relax(s, &lp, &r.g_top, dt_s)
+    }
+
+    /// Where a top held in a compliant holder settles: the holder prescribes
+    /// the pose `top_in_base` except for the turn about the top's own axis,
+    /// which it resists with a torsional spring of `k_holder_nm_per_rad`;
+    /// the top turns by `phi` until the lattice's axial torque on it balances
+    /// the spring (`g_z(phi) + k phi = 0`, Newton from `phi_guess_rad`).
+    /// Returns the settled pose and `phi`. The lattice's torque rises with
+    /// `phi` (positive twist stiffness), so the balance has one root.
+    pub fn settle_in_holder(
+        &self,
+        top_in_base: &Isometry3<f64>,
+        servo_rad: f64,
+        twist_hint_rad: f64,
+        k_holder_nm_per_rad: f64,
+        phi_guess_rad: f64,
+    ) -> (Isometry3<f64>, f64) {
+        let turned = |phi: f64| top_in_base * rot_z(phi);
+        let mut phi = phi_guess_rad;
+        for _ in 0..8 {
+            let pose = turned(phi);
+            let lp = LatticePose::of(&pose, servo_rad);
+            let r = self.reading_near(&lp, twist_hint_rad + phi);
+            let (lo, hi) = self.theta_range();
+            let k_tt = self.row_at(r.theta.clamp(lo, hi)).k[(5, 5)];
+            let f = r.g_top[5] + k_holder_nm_per_rad * phi;
+            let step = f / (k_tt + k_holder_nm_per_rad).max(1e-12);
+            phi -= step;
+            if step.abs() < 1e-9 {
+                break;
+            }
+        }
+        (turned(phi), phi)
+    }
+
+    /// Prony relaxation of the internal force state (the load on the top),
+    /// then the move to the base with the current moment arm.
+    fn relax(
+        &self,
+        s: &mut HsaState,
+        lp: &LatticePose,
+        eq: &Vector6<f64>,
+        dt_s: f64,
+    ) -> Vector6<f64> {
+        let eq = *eq;
         if !s.started || dt_s.is_nan() || dt_s <= 0.0 || !dt_s.is_finite() {
             if !s.started {
                 s.started = true;
@@ -562,7 +827,7 @@ impl HsaModel {
             for h in &s.internal {
                 w += h;
             }
-            return w;
+            return lp.to_base(&w);
         }
         let d_eq = eq - s.last_eq;
         let mut w = eq;
@@ -580,7 +845,7 @@ impl HsaModel {
             w += s.internal[i];
         }
         s.last_eq = eq;
-        w
+        lp.to_base(&w)
     }
 
     /// Zero-load length along the auxetic path at signed lattice twist [m].

@@ -122,4 +122,17 @@ pub enum HsaError {
         pivot: usize,
         value: f64,
     },
+    #[error("the lattice of \"{damage}\" at twist {twist_deg:.1} deg: {what} could not be factorised (not positive definite)")]
+    Factorisation {
+        damage: String,
+        twist_deg: f64,
+        what: String,
+    },
+    #[error("pose is on an ambiguous twist branch: its turn of the top reads as lattice twist {twist_a_deg:.0} deg (elastic energy {energy_a_mj:.2} mJ) or {twist_b_deg:.0} deg ({energy_b_mj:.2} mJ), a turn apart, and neither reading is clearly the lower-energy state; give the twist explicitly (HsaModel::wrench_quasi_static_near) or move the pose away from the overlap")]
+    AmbiguousTwist {
+        twist_a_deg: f64,
+        energy_a_mj: f64,
+        twist_b_deg: f64,
+        energy_b_mj: f64,
+    },
 }

@@ -108,7 +108,7 @@ fn condensation_matches_full_solve_and_wrenches_balance() {
     for d in ["", "VC B3", "HC A2, B C2"] {
         let s = spec(d);
         let lat = lattice_at(&s, 0.4);
-        let asm = frame::assemble(&lat);
+        let asm = frame::assemble(&lat).unwrap();
         let k = frame::condense(&asm).unwrap();
         let delta = Vector6::new(1e-4, -2e-4, 3e-4, 0.01, -0.02, 0.015);
         let top = k * delta; // external load on the top about the master point
@@ -566,4 +566,157 @@ fn repairs_must_be_cuts_present_in_the_damage() {
     let rep = HsaModel::build(&s).unwrap().wrench_quasi_static(&p, 0.0);
     let burn_only = model("B C0").wrench_quasi_static(&p, 0.0);
     assert!((rep - burn_only).norm() > 1e-6);
+}
+
+/// The top at `twist` on the rest path, moved `dz` along the axis.
+fn pulled(m: &HsaModel, twist: f64, dz: f64) -> Isometry3<f64> {
+    let mut p = m.rest_pose(twist, 0.0);
+    p.translation.vector.z += dz;
+    p
+}
+
+#[test]
+fn pulling_the_top_further_gives_more_tension_at_any_twist() {
+    let m = model("");
+    // With the twist known (as a recording knows it): tension grows with the
+    // pull at every twist of the hand's range, up to 8 mm.
+    for twist_deg in [-60.0f64, 0.0, 90.0, 180.0, 270.0, 350.0] {
+        let th = twist_deg.to_radians();
+        let mut last = 0.0;
+        for i in 1..=16 {
+            let dz = 0.5e-3 * i as f64;
+            let p = pulled(&m, th, dz);
+            m.check_pose_near(&p, 0.0, th).unwrap();
+            let fz = m.wrench_quasi_static_near(&p, 0.0, th)[2];
+            assert!(fz > last, "{twist_deg} deg, {dz} m: Fz {fz} after {last}");
+            last = fz;
+        }
+    }
+    // A pose alone: the untwisted top pulled 4 and 5 mm reads as the untwisted
+    // lattice in tension (the old model gave +10.6 N, then -14.8 N).
+    let f4 = m.wrench_quasi_static(&pulled(&m, 0.0, 4e-3), 0.0)[2];
+    let f5 = m.wrench_quasi_static(&pulled(&m, 0.0, 5e-3), 0.0)[2];
+    m.check_pose(&pulled(&m, 0.0, 5e-3), 0.0).unwrap();
+    assert!(f4 > 5.0 && f5 > f4, "{f4} {f5}");
+    // Pulled further, the pose approaches the rest pose a full turn on: every
+    // pose the model answers still gives more tension than the last one on
+    // its branch, and somewhere in between the pose is rejected as ambiguous.
+    let mut rejected = 0;
+    let mut last = f5;
+    for i in 1..40 {
+        let dz = 5e-3 + 0.1e-3 * i as f64;
+        let p = pulled(&m, 0.0, dz);
+        match m.check_pose(&p, 0.0) {
+            Ok(()) => {
+                let th = m.lattice_twist_of(&p, 0.0).unwrap();
+                if th.abs() < 1.0 {
+                    let fz = m.wrench_quasi_static(&p, 0.0)[2];
+                    assert!(fz > last, "{dz}: {fz} after {last}");
+                    last = fz;
+                }
+            }
+            Err(e) => {
+                assert!(matches!(e, HsaError::AmbiguousTwist { .. }), "{e}");
+                assert!(e.to_string().contains("ambiguous twist branch"), "{e}");
+                rejected += 1;
+            }
+        }
+    }
+    assert!(rejected > 0, "no pose was rejected as ambiguous");
+}
+
+#[test]
+fn viscoelasticity_relaxes_the_load_on_the_top_not_the_base_wrench() {
+    // Relaxed at P1 (top 3 mm to +x), then moved to P2 (3 mm to +y, 1 mm up) and held:
+    // what relaxes is the change of the internal force on the top; moved to
+    // the base with P2's moment arm it is a multiple of
+    // w_qs(P2) - [g1 moved to the base at P2].
+    let m = model("");
+    let rest = m.rest_pose(0.0, 0.0);
+    let at = |d: Vector3<f64>| {
+        let mut p = rest;
+        p.translation.vector += d;
+        p
+    };
+    let (p1, p2) = (
+        at(Vector3::new(3e-3, 0.0, 0.0)),
+        at(Vector3::new(0.0, 3e-3, 1e-3)),
+    );
+    let w1 = m.wrench_quasi_static(&p1, 0.0);
+    let w2 = m.wrench_quasi_static(&p2, 0.0);
+    let arm = |p: &Isometry3<f64>, w: &Vector6<f64>, sign: f64| {
+        let f = Vector3::new(w[0], w[1], w[2]);
+        let t = Vector3::new(w[3], w[4], w[5]) + sign * p.translation.vector.cross(&f);
+        Vector6::new(f.x, f.y, f.z, t.x, t.y, t.z)
+    };
+    let g1 = arm(&p1, &w1, -1.0); // top load at P1
+    let g1_at_p2 = arm(&p2, &g1, 1.0);
+    // torques over the length, so that they weigh like the forces
+    let sc = |w: Vector6<f64>| {
+        let l = 0.068;
+        Vector6::new(w[0], w[1], w[2], w[3] / l, w[4] / l, w[5] / l)
+    };
+    let dir = sc(w2 - g1_at_p2);
+    // the part of `v` not along `dir`, relative to the part along it
+    let off = |v: &Vector6<f64>| {
+        let c = v.dot(&dir) / dir.dot(&dir);
+        ((v - dir * c).norm() / (dir * c).norm(), c)
+    };
+    let mut st = m.new_state();
+    let dt = 1.0 / 360.0;
+    m.step(&mut st, &p1, 0.0, dt);
+    for _ in 0..(360 * 400) {
+        m.step(&mut st, &p1, 0.0, 0.05);
+    }
+    m.step(&mut st, &p2, 0.0, dt);
+    for _ in 0..360 {
+        let w = m.step(&mut st, &p2, 0.0, dt);
+        let (o, c) = off(&sc(w - w2));
+        assert!(c > 0.05, "no memory: {c}");
+        assert!(o < 1e-7, "relaxing the wrong quantity: {o}");
+    }
+    // The wrong quantity (the base wrench) would relax along w2 - w1, which
+    // this test tells apart.
+    let (o, _) = off(&sc(w2 - w1));
+    assert!(o > 1e-4, "test cannot tell the two apart: {o}");
+}
+
+#[test]
+fn twist_past_the_grid_counts_once() {
+    let m = model("");
+    let hi = leap_hsa::model::GRID_MAX_DEG.to_radians();
+    let k_end = m.holding_torque_nm(hi) - m.holding_torque_nm(hi - 1f64.to_radians());
+    for extra_deg in [5.0f64, 20.0] {
+        let th = hi + extra_deg.to_radians();
+        let w = m.wrench_quasi_static_near(&m.rest_pose(th, 0.0), 0.0, th);
+        // on the rest path: no axial force, holding torque grows by the end slope
+        assert!(w[2].abs() < 1e-6, "{extra_deg}: Fz {}", w[2]);
+        let want = m.holding_torque_nm(hi) + k_end * extra_deg;
+        assert!(
+            (w[5] / want - 1.0).abs() < 0.02,
+            "{extra_deg}: {} vs {want}",
+            w[5]
+        );
+    }
+}
+
+#[test]
+fn a_hinge_that_cannot_be_condensed_is_an_error_not_a_missing_member() {
+    let mut lat = lattice_at(&spec(""), 0.0);
+    let i = lat
+        .members
+        .iter()
+        .position(|m| m.hinge.is_some())
+        .expect("a hinged member");
+    // a negative modulus (a sign error in a section): the hinge chain's
+    // inner node cannot be condensed
+    lat.members[i].section.modulus = -1e9;
+    if let Some((_, h)) = lat.members[i].hinge.as_mut() {
+        h.section.modulus = -1e9;
+    }
+    let m = lat.members[i];
+    let e = frame::member_stiffness(&m, &lat.nodes[m.a], &lat.nodes[m.b]);
+    assert!(e.is_err(), "a negative hinge gave a matrix");
+    let bad = lat;
+    assert!(frame::assemble(&bad).is_err());
 }

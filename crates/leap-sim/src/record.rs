@@ -150,37 +150,11 @@ pub fn hand_pose(model: &HsaModel, q: &HandCoords, servo: f64, gain: f64) -> Iso
     q.pose(&model.rest_pose(sign * q.twist_rad, servo), gain)
 }
 
-/// The lattice twist range the model covers, signed (leap-hsa's grid runs from
-/// a quarter turn contracting to one full turn extending).
-fn lattice_twist_range(model: &HsaModel) -> (f64, f64) {
-    let sign = model.spec().handedness.sign();
-    let a = sign * leap_hsa::model::GRID_MIN_DEG.to_radians();
-    let b = sign * leap_hsa::model::GRID_MAX_DEG.to_radians();
-    (a.min(b), a.max(b))
-}
-
-/// Whether the model will read the pose of hand coordinates `q` on the twist
-/// branch the hand meant. A pose cannot tell a twist from the same twist plus
-/// a turn; the model takes the branch whose rest length is nearest the pose's
-/// height, so a deep compression at a large twist could be read as a small
-/// twist. Such poses are kept out of the motions (with a 3 mm margin).
-fn on_intended_branch(model: &HsaModel, q: &HandCoords) -> bool {
-    let sign = model.spec().handedness.sign();
-    let theta = sign * q.twist_rad;
-    let (lo, hi) = lattice_twist_range(model);
-    if theta < lo || theta > hi {
-        return false;
-    }
-    let z = model.rest_length_m(theta) + q.axial_m;
-    let own = (z - model.rest_length_m(theta)).abs();
-    let turn = 2.0 * std::f64::consts::PI;
-    [-2.0, -1.0, 1.0, 2.0].iter().all(|n| {
-        let other = theta + turn * n;
-        if other < lo - 0.5 || other > hi + 0.5 {
-            return true;
-        }
-        (z - model.rest_length_m(other)).abs() > own + 0.003
-    })
+/// The lattice twist the hand means with coordinates `q` (signed): the
+/// trajectory is continuous, so the recorder always knows the branch a pose
+/// alone could not tell.
+pub fn hand_lattice_twist(model: &HsaModel, q: &HandCoords) -> f64 {
+    model.spec().handedness.sign() * q.twist_rad
 }
 
 /// Build the hand trajectory of a recording on its model (the feasibility test
@@ -201,10 +175,13 @@ pub fn trajectory_for(
         })?;
     let mut feasible = |q: &HandCoords| {
         let big = q.scaled(FEASIBILITY_MARGIN);
-        on_intended_branch(model, &big)
-            && model
-                .check_pose(&hand_pose(model, &big, servo, gain), servo)
-                .is_ok()
+        model
+            .check_pose_near(
+                &hand_pose(model, &big, servo, gain),
+                servo,
+                hand_lattice_twist(model, &big),
+            )
+            .is_ok()
     };
     Ok(HandTrajectory::generate(
         &spec.motion,
@@ -278,7 +255,7 @@ pub fn record_on_model(
         let t = (i - pre) as f64 * dt;
         let q = traj.coords_at(t);
         let pose = hand_pose(model, &q, servo, gain);
-        let w = model.step(&mut state, &pose, servo, dt);
+        let w = model.step_near(&mut state, &pose, servo, hand_lattice_twist(model, &q), dt);
         let w = [w[0], w[1], w[2], w[3], w[4], w[5]];
         if w.iter().any(|v| !v.is_finite()) {
             return Err(SimError::NonFinite {

@@ -3,7 +3,7 @@
 //! hand never leaves the model's physical range.
 
 use leap_hsa::{DamageState, Handedness, HsaModel, HsaSpec, Specimen};
-use leap_sim::record::{hand_pose, trajectory_for};
+use leap_sim::record::{hand_lattice_twist, hand_pose, trajectory_for};
 use leap_sim::{
     evaluate_wrenches, record_segment, MotionConfig, RecordSpec, Resampler, SensorConfig, SimError,
 };
@@ -155,14 +155,15 @@ fn every_sample_of_the_hand_motion_passes_check_pose() {
             let t = i as f64 / 360.0;
             let q = traj.coords_at(t);
             let pose = hand_pose(&model, &q, 0.0, cfg.bend_tilt_gain);
-            if let Err(e) = model.check_pose(&pose, 0.0) {
+            let th = hand_lattice_twist(&model, &q);
+            if let Err(e) = model.check_pose_near(&pose, 0.0, th) {
                 panic!("{damage} {hand:?}: t = {t}: {e} for {q:?}");
             }
             max_twist = max_twist.max(q.twist_rad);
             min_axial = min_axial.min(q.axial_m);
-            // No jumps: the model reads every pose on the intended twist branch,
-            // so the relaxed wrench changes smoothly between 360 Hz samples.
-            let w = model.wrench_quasi_static(&pose, 0.0);
+            // No jumps: the recorder reads every pose on the hand's twist
+            // branch, so the relaxed wrench changes smoothly between samples.
+            let w = model.wrench_quasi_static_near(&pose, 0.0, th);
             ws.push([w[0], w[1], w[2], w[3], w[4], w[5]]);
         }
         // A jump to another branch would move Fz and Tz by a large share of
@@ -221,6 +222,21 @@ fn quasi_static_evaluation_checks_every_pose() {
         evaluate_wrenches(&hsa, &[rest], Some(&[0.0, 0.0])),
         Err(SimError::Mismatch { .. })
     ));
+    // The untwisted top pulled 5-9 mm comes as near the rest pose a full turn
+    // on: the evaluation behind `leap sim wrench` refuses to guess the branch.
+    let amb = (0..40)
+        .map(|i| {
+            let mut p = rest;
+            p.translation.vector.z += 0.005 + 1e-4 * i as f64;
+            p
+        })
+        .find(|p| model.check_pose(p, 0.0).is_err())
+        .expect("some pull is ambiguous");
+    let e = evaluate_wrenches(&hsa, &[rest, amb], None).unwrap_err();
+    assert!(
+        matches!(&e, SimError::Pose { index: 1, .. }) && e.to_string().contains("ambiguous"),
+        "{e}"
+    );
 }
 
 #[test]
