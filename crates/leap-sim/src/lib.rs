@@ -6,6 +6,9 @@
 //!   extension, buckling, mixtures, pauses) inside the model's physical range.
 //! * [`sensors`]: OptiTrack-class pose noise, RFT60-class F/T noise, bias drift
 //!   and quantisation.
+//! * [`rig`]: what belongs to the bench rather than one recording: bias drift
+//!   on the rig's clock (carried across recordings until a tare), cross-talk,
+//!   mocap-to-F/T misregistration, stream latency and jitter, occlusions.
 //! * [`resample`]: zero-phase anti-alias filter and 360 Hz to 100 Hz conversion.
 //! * [`record`]: [`record`] (streaming to a `RowSink`), [`record_segment`] (in
 //!   memory) and [`evaluate_wrenches`] (quasi-static, for `leap sim wrench`).
@@ -22,6 +25,7 @@ pub mod error;
 pub mod motion;
 pub mod record;
 pub mod resample;
+pub mod rig;
 pub mod sensors;
 pub mod tracing;
 pub mod wrist;

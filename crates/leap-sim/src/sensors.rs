@@ -13,10 +13,16 @@
 //!   stationary spread 0.035 N and 1.7 mN m, reached within minutes, as a
 //!   tared sensor wanders with temperature), and quantisation to the
 //!   sensor's resolution (0.1 N and 2 mN m, the "resolution ~0.1 N / a few mN m"
-//!   of this sensor class). The bias starts at zero: recordings begin with a
-//!   tare.
+//!   of this sensor class).
+//! * The rig ([`crate::rig`], field `rig`): the bias is a process of the rig's
+//!   clock, zero at the last tare and carried across recordings made one after
+//!   another without a new tare; cross-talk; a constant misregistration
+//!   between the motion-capture and the F/T frame; latency and jitter of the
+//!   pose stream behind the F/T stream; occlusion dropouts. On by default,
+//!   each with its own switch (level 0).
 //!
-//! All noise is drawn from one seeded ChaCha stream per recording.
+//! The white noise, jitter and dropouts are drawn from one seeded ChaCha
+//! stream per recording; the rig's faults and drift from the rig's seed.
 
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use rand::RngExt;
@@ -24,6 +30,8 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
 use serde::{Deserialize, Serialize};
+
+use crate::rig::{Drift, PoseStream, RigConfig, RigFaults};
 
 /// Noise of the recorded pose and wrench. SI units; all fields >= 0, and 0
 /// switches that part off.
@@ -48,6 +56,9 @@ pub struct SensorConfig {
     pub force_resolution_n: f64,
     /// Quantisation step of the torque output (0 = none).
     pub torque_resolution_nm: f64,
+    /// The rig's faults and the recording's place on its clock.
+    #[serde(default)]
+    pub rig: RigConfig,
 }
 
 impl Default for SensorConfig {
@@ -62,6 +73,7 @@ impl Default for SensorConfig {
             bias_time_constant_s: 600.0,
             force_resolution_n: 0.1,
             torque_resolution_nm: 2.0e-3,
+            rig: RigConfig::default(),
         }
     }
 }
@@ -80,6 +92,7 @@ impl SensorConfig {
             bias_time_constant_s: 600.0,
             force_resolution_n: 0.0,
             torque_resolution_nm: 0.0,
+            rig: RigConfig::none(),
         }
     }
 
@@ -105,9 +118,35 @@ impl SensorConfig {
                 "sensor bias_time_constant_s must be finite and > 0, got {tau}"
             ));
         }
-        Ok(())
+        self.rig.validate()
+    }
+
+    /// Whether every instrument is perfect (the recording is the truth).
+    pub fn is_perfect(&self) -> bool {
+        let r = &self.rig;
+        [
+            self.mocap_position_sigma_m,
+            self.mocap_rotation_sigma_rad,
+            self.force_sigma_n,
+            self.torque_sigma_nm,
+            self.force_bias_sigma_n,
+            self.torque_bias_sigma_nm,
+            self.force_resolution_n,
+            self.torque_resolution_nm,
+            r.crosstalk_sigma,
+            r.misregistration_m,
+            r.misregistration_rad,
+            r.mocap_latency_s,
+            r.mocap_jitter_s,
+            r.occlusion_rate_hz,
+        ]
+        .iter()
+        .all(|v| *v == 0.0)
     }
 }
+
+/// Bias updates per second (the drift is slow; between updates it is held).
+const BIAS_UPDATE_HZ: f64 = 10.0;
 
 /// The running state of both instruments during one recording.
 #[derive(Clone, Debug)]
@@ -115,28 +154,49 @@ pub struct SensorState {
     cfg: SensorConfig,
     rng: ChaCha8Rng,
     bias: [f64; 6],
-    /// Per-step decay and innovation scale of the bias process.
-    decay: f64,
-    innovation: f64,
+    drift: Drift,
+    faults: RigFaults,
+    stream: PoseStream,
+    dt_s: f64,
+    /// Rig clock of the next sample and of the last tare [s].
+    rig_t_s: f64,
+    tare_s: f64,
+    samples: u64,
+    bias_every: u64,
     noisy: bool,
 }
 
 impl SensorState {
     /// Instruments sampling every `dt_s` seconds, noise from `seed`.
     pub fn new(cfg: &SensorConfig, dt_s: f64, seed: u64) -> SensorState {
-        let decay = (-dt_s / cfg.bias_time_constant_s).exp();
-        let noisy = *cfg
-            != SensorConfig {
-                bias_time_constant_s: cfg.bias_time_constant_s,
-                ..SensorConfig::none()
-            };
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        // a recording without a place on the rig's clock sits somewhere in a
+        // day-long session
+        let drawn: f64 = rng.random_range(0.0..86_400.0);
+        let start = cfg.rig.start_s.unwrap_or(drawn);
+        let tare = cfg.rig.tare_s.unwrap_or(start);
+        let sigma = [
+            cfg.force_bias_sigma_n,
+            cfg.force_bias_sigma_n,
+            cfg.force_bias_sigma_n,
+            cfg.torque_bias_sigma_nm,
+            cfg.torque_bias_sigma_nm,
+            cfg.torque_bias_sigma_nm,
+        ];
+        let stream_seed = rng.random::<u64>();
         SensorState {
             cfg: cfg.clone(),
-            rng: ChaCha8Rng::seed_from_u64(seed),
+            rng,
             bias: [0.0; 6],
-            decay,
-            innovation: (1.0 - decay * decay).sqrt(),
-            noisy,
+            drift: Drift::new(cfg.rig.seed, sigma, cfg.bias_time_constant_s),
+            faults: RigFaults::of(&cfg.rig),
+            stream: PoseStream::new(&cfg.rig, dt_s, stream_seed),
+            dt_s,
+            rig_t_s: start,
+            tare_s: tare,
+            samples: 0,
+            bias_every: ((1.0 / (BIAS_UPDATE_HZ * dt_s)).round() as u64).max(1),
+            noisy: !cfg.is_perfect(),
         }
     }
 
@@ -144,18 +204,22 @@ impl SensorState {
         self.rng.sample(StandardNormal)
     }
 
-    /// What the motion-capture system reports for the true pose.
+    /// What the motion-capture system reports for the true pose (the F/T
+    /// frame's truth): in the misregistered mocap frame, late, with dropouts,
+    /// with jitter. Call once per sample, before [`SensorState::measure_wrench`].
     pub fn measure_pose(&mut self, truth: &Isometry3<f64>) -> Isometry3<f64> {
         if !self.noisy {
             return *truth;
         }
+        let in_mocap = self.faults.t_ft_mocap.inverse() * truth;
+        let delivered = self.stream.push(&in_mocap);
         let sp = self.cfg.mocap_position_sigma_m;
         let sr = self.cfg.mocap_rotation_sigma_rad;
         let dp = Vector3::new(self.n(), self.n(), self.n()) * sp;
         let dr = Vector3::new(self.n(), self.n(), self.n()) * sr;
         Isometry3::from_parts(
-            Translation3::from(truth.translation.vector + dp),
-            UnitQuaternion::from_scaled_axis(dr) * truth.rotation,
+            Translation3::from(delivered.translation.vector + dp),
+            UnitQuaternion::from_scaled_axis(dr) * delivered.rotation,
         )
     }
 
@@ -164,25 +228,20 @@ impl SensorState {
         if !self.noisy {
             return *truth;
         }
+        if self.samples % self.bias_every == 0 {
+            self.bias = self.drift.bias(self.rig_t_s, self.tare_s);
+        }
+        self.samples += 1;
+        self.rig_t_s += self.dt_s;
+        let seen = self.faults.apply_crosstalk(truth);
         let mut out = [0.0; 6];
         for (i, o) in out.iter_mut().enumerate() {
-            let force = i < 3;
-            let (white, bias_sigma, res) = if force {
-                (
-                    self.cfg.force_sigma_n,
-                    self.cfg.force_bias_sigma_n,
-                    self.cfg.force_resolution_n,
-                )
+            let (white, res) = if i < 3 {
+                (self.cfg.force_sigma_n, self.cfg.force_resolution_n)
             } else {
-                (
-                    self.cfg.torque_sigma_nm,
-                    self.cfg.torque_bias_sigma_nm,
-                    self.cfg.torque_resolution_nm,
-                )
+                (self.cfg.torque_sigma_nm, self.cfg.torque_resolution_nm)
             };
-            let innovation = self.innovation * bias_sigma * self.n();
-            self.bias[i] = self.decay * self.bias[i] + innovation;
-            let v = truth[i] + self.bias[i] + white * self.n();
+            let v = seen[i] + self.bias[i] + white * self.n();
             *o = if res > 0.0 {
                 (v / res).round() * res
             } else {
@@ -195,6 +254,12 @@ impl SensorState {
     /// The current F/T bias (for tests and diagnostics).
     pub fn bias(&self) -> [f64; 6] {
         self.bias
+    }
+
+    /// Rig clock of the next sample [s] (where a following recording
+    /// without a new tare starts).
+    pub fn rig_time_s(&self) -> f64 {
+        self.rig_t_s
     }
 }
 
@@ -219,7 +284,10 @@ mod tests {
 
     #[test]
     fn mocap_noise_has_the_configured_spread() {
-        let cfg = SensorConfig::default();
+        let cfg = SensorConfig {
+            rig: RigConfig::none(),
+            ..SensorConfig::default()
+        };
         let mut s = SensorState::new(&cfg, 1.0 / 360.0, 5);
         let truth = Isometry3::translation(0.0, 0.0, 0.068);
         let mut dx = Vec::new();
@@ -246,6 +314,7 @@ mod tests {
         let cfg = SensorConfig {
             force_bias_sigma_n: 0.0,
             torque_bias_sigma_nm: 0.0,
+            rig: RigConfig::none(),
             ..SensorConfig::default()
         };
         let mut s = SensorState::new(&cfg, 1.0 / 360.0, 9);
@@ -269,33 +338,53 @@ mod tests {
         assert!((m - 0.01).abs() < 2e-4, "tz mean {m}");
         assert!((sd / want - 1.0).abs() < 0.08, "tz sd {sd} vs {want}");
 
-        // Bias: starts at zero (tare), wanders slowly, spread as configured.
+        // Bias: zero at the tare, and carried on into the next recording on
+        // the same rig when it starts where this one ended without a tare.
         let cfg = SensorConfig {
-            bias_time_constant_s: 5.0,
+            rig: RigConfig {
+                start_s: Some(100.0),
+                tare_s: Some(100.0),
+                ..RigConfig::none()
+            },
             ..SensorConfig::default()
         };
         let dt = 1.0 / 360.0;
         let mut s = SensorState::new(&cfg, dt, 2);
+        s.measure_wrench(&[0.0; 6]);
         assert_eq!(s.bias(), [0.0; 6]);
-        let mut b = Vec::new();
-        for _ in 0..360 * 2000 {
+        for _ in 0..360 * 1200 {
             s.measure_wrench(&[0.0; 6]);
-            b.push(s.bias()[2]);
         }
-        let (m, sd) = stats(&b);
-        assert!((sd / 0.035 - 1.0).abs() < 0.15, "bias sd {sd}");
-        // Slow and correlated: the 1-s lag autocorrelation is exp(-1 s / 5 s).
-        let lag = 360;
-        let cov = b
-            .iter()
-            .zip(&b[lag..])
-            .map(|(x, y)| (x - m) * (y - m))
-            .sum::<f64>()
-            / (b.len() - lag) as f64;
-        let rho = cov / (sd * sd);
-        assert!(
-            (rho - (-0.2f64).exp()).abs() < 0.05,
-            "bias autocorrelation {rho}"
-        );
+        let end = s.bias();
+        assert!(end[2].abs() > 1e-4, "no drift in 20 min: {end:?}");
+        let next = SensorConfig {
+            rig: RigConfig {
+                start_s: Some(s.rig_time_s()),
+                tare_s: Some(100.0),
+                ..RigConfig::none()
+            },
+            ..SensorConfig::default()
+        };
+        let mut s2 = SensorState::new(&next, dt, 3);
+        s2.measure_wrench(&[0.0; 6]);
+        for c in 0..6 {
+            assert!(
+                (s2.bias()[c] - end[c]).abs() < 1e-3 * 0.035,
+                "{c}: {:?} vs {end:?}",
+                s2.bias()
+            );
+        }
+        // the same rig re-tared reads zero again; another recording's noise
+        // seed does not change the rig's drift
+        let retared = SensorConfig {
+            rig: RigConfig {
+                tare_s: None,
+                ..next.rig.clone()
+            },
+            ..next
+        };
+        let mut s3 = SensorState::new(&retared, dt, 4);
+        s3.measure_wrench(&[0.0; 6]);
+        assert_eq!(s3.bias(), [0.0; 6]);
     }
 }
