@@ -177,7 +177,7 @@ impl LatticePose {
 
     /// The wrench on the base from the load `g` on the top (lattice frame,
     /// about the top point): moved to the base origin, base frame.
-    fn to_base(&self, g: &Vector6<f64>) -> Vector6<f64> {
+    fn base_wrench(&self, g: &Vector6<f64>) -> Vector6<f64> {
         let (s, c) = self.sin_cos;
         let f = Vector3::new(g[0], g[1], g[2]);
         let t = Vector3::new(g[3], g[4], g[5]) + self.p_lat.cross(&f);
@@ -690,7 +690,7 @@ impl HsaModel {
     ) -> Vector6<f64> {
         let lp = LatticePose::of(top_in_base, servo_rad);
         match self.best_reading(&lp, false) {
-            Ok(r) => lp.to_base(&r.g_top),
+            Ok(r) => lp.base_wrench(&r.g_top),
             Err(_) => Vector6::repeat(f64::NAN),
         }
     }
@@ -704,7 +704,7 @@ impl HsaModel {
         twist_hint_rad: f64,
     ) -> Vector6<f64> {
         let lp = LatticePose::of(top_in_base, servo_rad);
-        lp.to_base(&self.reading_near(&lp, twist_hint_rad).g_top)
+        lp.base_wrench(&self.reading_near(&lp, twist_hint_rad).g_top)
     }
 
     /// External load on the top about its rest point: linear stiffness with
@@ -827,7 +827,7 @@ impl HsaModel {
             for h in &s.internal {
                 w += h;
             }
-            return lp.to_base(&w);
+            return lp.base_wrench(&w);
         }
         let d_eq = eq - s.last_eq;
         let mut w = eq;
@@ -845,7 +845,7 @@ impl HsaModel {
             w += s.internal[i];
         }
         s.last_eq = eq;
-        lp.to_base(&w)
+        lp.base_wrench(&w)
     }
 
     /// Zero-load length along the auxetic path at signed lattice twist [m].

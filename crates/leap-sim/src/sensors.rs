@@ -228,7 +228,7 @@ impl SensorState {
         if !self.noisy {
             return *truth;
         }
-        if self.samples % self.bias_every == 0 {
+        if self.samples.is_multiple_of(self.bias_every) {
             self.bias = self.drift.bias(self.rig_t_s, self.tare_s);
         }
         self.samples += 1;
