@@ -46,11 +46,43 @@ pub enum CaseKind {
     Sequential(u32),
 }
 
-/// One damage state of a case and the indices of its two recordings.
+/// One damage state of a case and the indices of its recordings.
 pub struct StatePlan {
     pub hsa: HsaSpec,
     pub window: usize,
     pub test: usize,
+    /// Vertical cuts: a second test recording on the rig's clock right after
+    /// the window, with another motion mix and no tare in between.
+    pub test_cross: Option<usize>,
+}
+
+/// Rig-clock gap between the end of the window and the cross-mix test [s]
+/// (the operator saves the window and starts the next recording).
+pub const CROSS_GAP_S: f64 = 20.0;
+
+/// The motion mix of the cross-mix test: mostly twisting and axial motion,
+/// where the window's default mix is led by bending and mixtures.
+pub fn cross_mix_weights() -> leap_sim::MotionWeights {
+    leap_sim::MotionWeights {
+        bending: 0.06,
+        twisting: 0.32,
+        compression: 0.22,
+        extension: 0.22,
+        buckling: 0.06,
+        mixture: 0.07,
+        rest: 0.05,
+    }
+}
+
+/// Place a window on the rig's clock (tared at its start) and derive the
+/// cross-mix test that follows it without a tare.
+fn cross_pair(window: &mut RecordSpec, test: &mut RecordSpec, clock_seed: u64) {
+    let t0 = (clock_seed % 86_400_000) as f64 / 1000.0;
+    window.sensors.rig.start_s = Some(t0);
+    window.sensors.rig.tare_s = Some(t0);
+    test.sensors.rig.start_s = Some(t0 + window.seconds + CROSS_GAP_S);
+    test.sensors.rig.tare_s = Some(t0);
+    test.motion.weights = cross_mix_weights();
 }
 
 /// One fresh specimen: its intact recording, then one or more damage states.
@@ -122,6 +154,12 @@ pub fn plan_cases(
         let d = DamageState::from_coordinates([c]).expect("one coordinate");
         let window = job(spec(seed, d.clone(), vec![]), &name, s.window_s, jobs);
         let test = job(spec(seed, d.clone(), vec![]), &name, s.test_s, jobs);
+        let test_cross = (kind == CaseKind::VerticalCut).then(|| {
+            let i = job(spec(seed, d.clone(), vec![]), &name, s.test_s, jobs);
+            let (head, tail) = jobs.split_at_mut(i);
+            cross_pair(&mut head[window], &mut tail[0], mix_seed(seed, 0xC205_5000));
+            i
+        });
         Case {
             kind,
             specimen: name,
@@ -130,6 +168,7 @@ pub fn plan_cases(
                 hsa: spec(seed, d, vec![]),
                 window,
                 test,
+                test_cross,
             }],
         }
     };
@@ -174,7 +213,12 @@ pub fn plan_cases(
             kind: CaseKind::Repaired(n),
             specimen: name,
             intact,
-            states: vec![StatePlan { hsa, window, test }],
+            states: vec![StatePlan {
+                hsa,
+                window,
+                test,
+                test_cross: None,
+            }],
         });
     }
     for &n in &s.sequential_catalogue_hsas {
@@ -197,7 +241,12 @@ pub fn plan_cases(
             let hsa = spec(seed, d, vec![]);
             let window = job(hsa.clone(), &name, s.window_s, &mut jobs);
             let test = job(hsa.clone(), &name, s.test_s, &mut jobs);
-            states.push(StatePlan { hsa, window, test });
+            states.push(StatePlan {
+                hsa,
+                window,
+                test,
+                test_cross: None,
+            });
         }
         cases.push(Case {
             kind: CaseKind::Sequential(n),
@@ -368,6 +417,26 @@ pub fn evaluate_all(
             let mse_oracle = mse_per_component(&pred_oracle, truth);
             let mae_before = mae_per_component(&pred_before, truth);
             let mae_after = mae_per_component(&pred_after, truth);
+            let cross_mix = match st.test_cross {
+                Some(i) => {
+                    let t = &recs[i];
+                    let ex = t.servo_rad.as_deref();
+                    let before = mse_per_component(
+                        &predict_adapted(ctx.model, &intact.weights, &t.poses, ex)?,
+                        &t.wrenches,
+                    );
+                    let after = mse_per_component(
+                        &predict_adapted(ctx.model, &guarded.weights.weights, &t.poses, ex)?,
+                        &t.wrenches,
+                    );
+                    Some(CrossMix {
+                        mse_before: before,
+                        mse_after: after,
+                        mse_reduction: mse_reduction(before, after),
+                    })
+                }
+                None => None,
+            };
             let sequential = matches!(case.kind, CaseKind::Sequential(_));
             let mse_prev = if sequential {
                 let p = predict_adapted(ctx.model, &previous.weights, &test.poses, extra)?;
@@ -433,6 +502,7 @@ pub fn evaluate_all(
                 coverage_1sigma: in1.map(|v| v as f64 / ncov.max(1) as f64),
                 coverage_2sigma: in2.map(|v| v as f64 / ncov.max(1) as f64),
                 component_mse_reduction: component_mse_reduction(mse_before, mse_after),
+                cross_mix,
             };
             let want_trace = match case.kind {
                 CaseKind::VerticalCut => {
@@ -686,8 +756,24 @@ pub fn build_report(
             .then(|| mean(seq_states.iter().map(|r| r.mse_reduction))),
         hsas: o.sequential.clone(),
     };
+    let cross: Vec<f64> = o
+        .vertical
+        .iter()
+        .filter_map(|r| r.cross_mix.as_ref().map(|c| c.mse_reduction))
+        .collect();
+    let cross_mix_protocol = (!cross.is_empty()).then(|| CrossMixSummary {
+        protocol: format!(
+            "the test recording follows the window on the rig's clock ({CROSS_GAP_S} s later) \
+             without a tare, with another motion mix (twisting and axial motion); the \
+             same-mix protocol (mean_mse_reduction) tests on a freshly tared recording of \
+             the window's mix"
+        ),
+        cases: cross.len(),
+        mse_reduction: Spread::of(&cross),
+    });
     Report {
         single_hsa: SingleHsa {
+            cross_mix_protocol,
             mean_mse_reduction: summary.mean_mse_reduction,
             mean_mse_reduction_ci95: summary.mse_reduction.ci95,
             median_mse_reduction: summary.mse_reduction.median,

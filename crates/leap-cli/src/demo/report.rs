@@ -94,6 +94,9 @@ pub struct DamageResult {
     pub coverage_2sigma: [f64; 6],
     /// `mean_c (1 - mse_after_c / mse_before_c)`: the "component error reduction" read on MSE.
     pub component_mse_reduction: f64,
+    /// Vertical cuts: the cross-mix, no-re-tare test of the same adaptation.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub cross_mix: Option<CrossMix>,
 }
 
 /// Mean with a 95% confidence interval, median and worst case of per-specimen values.
@@ -247,6 +250,9 @@ pub struct AdaptSteps {
 
 #[derive(Clone, Debug, Serialize)]
 pub struct SingleHsa {
+    /// Windows and tests from different motion mixes, no tare in between
+    /// (vertical cuts), beside the same-mix figures below.
+    pub cross_mix_protocol: Option<CrossMixSummary>,
     /// Vertical cuts on fresh specimens: mean over cuts of the per-cut MSE reduction.
     pub mean_mse_reduction: f64,
     /// 95% t-interval of that mean over the specimens.
@@ -273,6 +279,22 @@ pub struct SingleHsa {
     pub adapt_steps_s: AdaptSteps,
     /// The paper's figures, for comparison.
     pub paper: serde_json::Value,
+}
+
+/// The same adaptation tested on a recording with another motion mix that
+/// follows the window without a tare.
+#[derive(Clone, Debug, Serialize)]
+pub struct CrossMix {
+    pub mse_before: [f64; 6],
+    pub mse_after: [f64; 6],
+    pub mse_reduction: f64,
+}
+
+#[derive(Clone, Debug, Serialize)]
+pub struct CrossMixSummary {
+    pub protocol: String,
+    pub cases: usize,
+    pub mse_reduction: Spread,
 }
 
 #[derive(Clone, Debug, Serialize)]

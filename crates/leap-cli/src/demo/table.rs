@@ -100,6 +100,16 @@ pub fn print(r: &Report, s: &DemoSettings) {
         g.cases,
         sh.seeds_per_damage
     );
+    if let Some(c) = &sh.cross_mix_protocol {
+        println!(
+            "  other motion mix, no re-tare  {}   95% CI [{}, {}] over {} specimens (window, then a test of another mix {} s later on the rig's clock)",
+            pct(c.mse_reduction.mean),
+            pct(c.mse_reduction.ci95[0]).trim(),
+            pct(c.mse_reduction.ci95[1]).trim(),
+            c.cases,
+            super::protocol::CROSS_GAP_S
+        );
+    }
     println!(
         "  worst case                    {}   ({} of {} specimens end worse than before adaptation)",
         pct(sh.worst_mse_reduction),
