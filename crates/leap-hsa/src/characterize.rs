@@ -25,6 +25,20 @@ use crate::spec::{HsaSpec, Specimen};
 /// Half-stroke of the Z spring measurement [m].
 pub const MEASURE_STROKE_M: f64 = 0.5e-3;
 
+/// Torsional stiffness of a hand holding the HSA's handle about its axis
+/// [N m/rad], the boundary condition of the recordings (leap-sim's
+/// `MotionConfig::holder_torsion_nm_per_rad`). A pinch of three fingertips on
+/// a handle of about 8 mm radius, each fingertip pad about 1 N/mm in
+/// tangential stiffness (the order reported for fingertip pads under small
+/// tangential loads): `3 x 1000 N/m x (0.008 m)^2 = 0.19 N m/rad`. The
+/// forearm's rotational stiffness (of order 1 N m/rad and more) is in series
+/// and stiffer, so the grip decides. An estimate, not a measurement. It is
+/// about 8x the lattice's own twist stiffness with everything else held
+/// (~0.025 N m/rad), so a hand nearly clamps the twist: recordings see an
+/// axial stiffness close to the twist-clamped one, not the twist-free
+/// figure the spring-constant test measures.
+pub const HAND_HOLDER_TORSION_NM_PER_RAD: f64 = 0.2;
+
 #[derive(Clone, Debug, Serialize)]
 pub struct Stats {
     pub mean: f64,
@@ -60,6 +74,9 @@ pub struct SpecimenRow {
     pub intact_twist_clamped_n_per_mm: f64,
     pub one_cut_twist_clamped_n_per_mm: f64,
     pub repaired_twist_clamped_n_per_mm: f64,
+    /// In the hand holder of the recordings ([`HAND_HOLDER_TORSION_NM_PER_RAD`]).
+    pub intact_in_hand_n_per_mm: f64,
+    pub one_cut_in_hand_n_per_mm: f64,
 }
 
 #[derive(Clone, Debug, Serialize)]
@@ -67,6 +84,7 @@ pub struct KzAtTwist {
     pub twist_deg: f64,
     pub kz_n_per_mm: f64,
     pub kz_twist_clamped_n_per_mm: f64,
+    pub kz_in_hand_n_per_mm: f64,
     /// kz / kz(0 deg) - 1
     pub relative_change: f64,
 }
@@ -109,6 +127,11 @@ pub struct Characterization {
     pub boundary_condition: String,
     pub kz_n_per_mm: KzTriple,
     pub kz_twist_clamped_n_per_mm: KzTriple,
+    /// The recordings' condition: the top in a hand of
+    /// [`HAND_HOLDER_TORSION_NM_PER_RAD`] (intact and one cut).
+    pub hand_holder_torsion_nm_per_rad: f64,
+    pub kz_in_hand_intact_n_per_mm: Stats,
+    pub kz_in_hand_one_cut_n_per_mm: Stats,
     pub repaired_relative_change: Vec<f64>,
     pub per_specimen: Vec<SpecimenRow>,
     /// Ideal specimen along the twist path (the handed, extending direction).
@@ -167,6 +190,40 @@ pub fn measure_kz(model: &HsaModel, twist: f64, twist_free: bool) -> f64 {
     (fz_at(MEASURE_STROKE_M) - fz_at(-MEASURE_STROKE_M)) / (2.0 * MEASURE_STROKE_M)
 }
 
+/// Z spring constant [N/m] at the rest pose of lattice twist `twist` with the
+/// top held in a compliant holder of `k_holder` [N m/rad] (tilt and x, y
+/// held; the top turns until the axial torque balances the holder).
+pub fn measure_kz_in_holder(model: &HsaModel, twist: f64, k_holder: f64) -> f64 {
+    let rest = model.rest_pose(twist, 0.0);
+    let hold = model.wrench_quasi_static_near(&rest, 0.0, twist)[5];
+    // the holder is wound up so that it holds the twisted rest pose
+    let fz_at = |dz: f64| -> f64 {
+        let p = Isometry3::from_parts(
+            Translation3::from(rest.translation.vector + Vector3::new(0.0, 0.0, dz)),
+            rest.rotation,
+        );
+        // the holder's preload: rotate its zero so that phi = 0 at rest
+        let (mut phi, mut pose) = (0.0, p);
+        for _ in 0..30 {
+            let turned = p * UnitQuaternion::from_axis_angle(&Vector3::z_axis(), phi);
+            let tz = model.wrench_quasi_static_near(&turned, 0.0, twist + phi)[5] - hold;
+            let h = 1e-5;
+            let t2 = p * UnitQuaternion::from_axis_angle(&Vector3::z_axis(), phi + h);
+            let slope = (model.wrench_quasi_static_near(&t2, 0.0, twist + phi + h)[5] - hold - tz)
+                / h
+                + k_holder;
+            let step = (tz + k_holder * phi) / slope;
+            phi -= step;
+            pose = p * UnitQuaternion::from_axis_angle(&Vector3::z_axis(), phi);
+            if step.abs() < 1e-12 {
+                break;
+            }
+        }
+        model.wrench_quasi_static_near(&pose, 0.0, twist + phi)[2]
+    };
+    (fz_at(MEASURE_STROKE_M) - fz_at(-MEASURE_STROKE_M)) / (2.0 * MEASURE_STROKE_M)
+}
+
 fn random_vertical_cut(seed: u64) -> DamageCoordinate {
     let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0xC07_C07);
     let strut = [Strut::A, Strut::B, Strut::C][rng.random_range(0..3usize)];
@@ -209,6 +266,16 @@ pub fn characterize(specimens: usize, seed: u64) -> Characterization {
                 intact_twist_clamped_n_per_mm: measure_kz(&m[0], 0.0, false) / 1e3,
                 one_cut_twist_clamped_n_per_mm: measure_kz(&m[1], 0.0, false) / 1e3,
                 repaired_twist_clamped_n_per_mm: measure_kz(&m[2], 0.0, false) / 1e3,
+                intact_in_hand_n_per_mm: measure_kz_in_holder(
+                    &m[0],
+                    0.0,
+                    HAND_HOLDER_TORSION_NM_PER_RAD,
+                ) / 1e3,
+                one_cut_in_hand_n_per_mm: measure_kz_in_holder(
+                    &m[1],
+                    0.0,
+                    HAND_HOLDER_TORSION_NM_PER_RAD,
+                ) / 1e3,
             }),
             Err(e) => errors.push(format!("specimen {s_seed}: {e}")),
         }
@@ -231,6 +298,11 @@ pub fn characterize(specimens: usize, seed: u64) -> Characterization {
                     twist_deg: d,
                     kz_n_per_mm: k / 1e3,
                     kz_twist_clamped_n_per_mm: measure_kz(&ideal, th, false) / 1e3,
+                    kz_in_hand_n_per_mm: measure_kz_in_holder(
+                        &ideal,
+                        th,
+                        HAND_HOLDER_TORSION_NM_PER_RAD,
+                    ) / 1e3,
                     relative_change: k / k0 - 1.0,
                 });
             }
@@ -258,9 +330,11 @@ pub fn characterize(specimens: usize, seed: u64) -> Characterization {
         specimens,
         seed,
         boundary_condition: "twist-free: small Z displacement (+-0.5 mm) of the top about its relaxed pose, \
-            tilt and x, y held, the top free to turn about the axis (axial torque zero), as a hand-held or \
-            indenter test does; the calibration uses the same condition. kz_twist_clamped_n_per_mm holds \
-            the twist as well."
+            tilt and x, y held, the top free to turn about the axis (axial torque zero), as an indenter or \
+            a tensile tester's free-turning grip does; the calibration uses it because only this condition \
+            gives the measured ~14% drop per vertical cut (twist-clamped: 40-55%). kz_twist_clamped_n_per_mm \
+            holds the twist as well; kz_in_hand_* is the recordings' condition, the top in a hand's compliant \
+            grip (hand_holder_torsion_nm_per_rad)."
             .into(),
         kz_n_per_mm: KzTriple {
             intact: Stats::of(&col(&|r: &SpecimenRow| r.intact_n_per_mm)),
@@ -272,6 +346,9 @@ pub fn characterize(specimens: usize, seed: u64) -> Characterization {
             one_vertical_cut: Stats::of(&col(&|r: &SpecimenRow| r.one_cut_twist_clamped_n_per_mm)),
             repaired: Stats::of(&col(&|r: &SpecimenRow| r.repaired_twist_clamped_n_per_mm)),
         },
+        hand_holder_torsion_nm_per_rad: HAND_HOLDER_TORSION_NM_PER_RAD,
+        kz_in_hand_intact_n_per_mm: Stats::of(&col(&|r: &SpecimenRow| r.intact_in_hand_n_per_mm)),
+        kz_in_hand_one_cut_n_per_mm: Stats::of(&col(&|r: &SpecimenRow| r.one_cut_in_hand_n_per_mm)),
         repaired_relative_change,
         per_specimen: rows,
         kz_vs_twist,
@@ -358,6 +435,13 @@ impl Characterization {
             .iter()
             .filter(|x| **x < 0.0)
             .count();
+        let _ = writeln!(
+            s,
+            "in the recordings' hand holder ({} N m/rad about the axis): intact {:.3}, one cut {:.3} N/mm (mean)",
+            self.hand_holder_torsion_nm_per_rad,
+            self.kz_in_hand_intact_n_per_mm.mean,
+            self.kz_in_hand_one_cut_n_per_mm.mean
+        );
         let _ = writeln!(
             s,
             "repaired vs intact: {} below, {} above (paper: {})",

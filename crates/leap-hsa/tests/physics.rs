@@ -720,3 +720,33 @@ fn a_hinge_that_cannot_be_condensed_is_an_error_not_a_missing_member() {
     let bad = lat;
     assert!(frame::assemble(&bad).is_err());
 }
+
+#[test]
+fn a_hand_holder_settles_the_twist_and_sits_between_free_and_clamped() {
+    let m = model("");
+    let k_h = leap_hsa::characterize::HAND_HOLDER_TORSION_NM_PER_RAD;
+    // pulled 2 mm with a compliant hold: the top turns until the lattice's
+    // axial torque balances the holder's spring
+    let p = pulled(&m, 0.0, 2e-3);
+    let (settled, phi) = m.settle_in_holder(&p, 0.0, 0.0, k_h, 0.0);
+    let tz_top = {
+        let w = m.wrench_quasi_static_near(&settled, 0.0, phi);
+        // torque about the top point = base torque minus p x f (z part)
+        let f = Vector3::new(w[0], w[1], w[2]);
+        w[5] - settled.translation.vector.cross(&f).z
+    };
+    assert!(phi.abs() > 1e-4, "the top did not turn: {phi}");
+    assert!(
+        (tz_top + k_h * phi).abs() < 1e-6,
+        "{tz_top} vs {}",
+        -k_h * phi
+    );
+    // the spring constant in the hand lies strictly between the two limits
+    let free = measure_kz(&m, 0.0, true);
+    let clamped = measure_kz(&m, 0.0, false);
+    let hand = leap_hsa::characterize::measure_kz_in_holder(&m, 0.0, k_h);
+    assert!(hand > free && hand < clamped, "{free} < {hand} < {clamped}");
+    // a softer hold moves it towards twist-free
+    let soft = leap_hsa::characterize::measure_kz_in_holder(&m, 0.0, 1e-3);
+    assert!(soft < hand && soft > free, "{free} < {soft} < {hand}");
+}

@@ -81,7 +81,11 @@ pub struct MotionConfig {
     /// Largest lateral offset of the top in bending.
     pub max_lateral_m: f64,
     /// Tilt of the top per lateral offset, relative to a constant-curvature bend
-    /// (tilt = gain x 2 x offset / length). 1 = a column bent into an arc.
+    /// (tilt = gain x 2 x offset / length). 1 = a column bent into an arc, a
+    /// pure moment with no shear at the base (Fx, Fy near zero). A hand moving
+    /// a handle sideways translates it and turns it less than the free arc;
+    /// the default 0.5 puts lateral shear into every bend, so that Fx and Fy
+    /// carry signal as on the real rig (the tilt jitter varies it further).
     pub bend_tilt_gain: f64,
     /// Standard deviation of the extra tilt a hand adds to the bend.
     pub tilt_jitter_rad: f64,
@@ -124,6 +128,20 @@ pub struct MotionConfig {
     /// carry no servo column; the physics sees 0); `Some(a)` for a base turned
     /// to a fixed angle, as in the wrist.
     pub servo_rad: Option<f64>,
+    /// Torsional stiffness of the hand's hold on the handle about the HSA's
+    /// axis [N m/rad]: the top turns until the lattice's axial torque
+    /// balances it, and the recorded pose carries the twist that results.
+    /// `None`: a rigid holder (the twist is prescribed exactly).
+    #[serde(default = "default_holder_torsion")]
+    pub holder_torsion_nm_per_rad: Option<f64>,
+}
+
+/// The hand as a compliant holder (the estimate and its reasoning live with
+/// the spring-constant measurement, `leap_hsa::characterize`).
+pub const HOLDER_TORSION_NM_PER_RAD: f64 = leap_hsa::characterize::HAND_HOLDER_TORSION_NM_PER_RAD;
+
+fn default_holder_torsion() -> Option<f64> {
+    Some(HOLDER_TORSION_NM_PER_RAD)
 }
 
 impl Default for MotionConfig {
@@ -131,7 +149,7 @@ impl Default for MotionConfig {
         MotionConfig {
             weights: MotionWeights::default(),
             max_lateral_m: 0.010,
-            bend_tilt_gain: 1.0,
+            bend_tilt_gain: 0.5,
             tilt_jitter_rad: 0.03,
             typical_twist_rad: PI,
             max_twist_rad: 2.0 * PI,
@@ -153,6 +171,7 @@ impl Default for MotionConfig {
             wander_twist_rad: 0.01,
             lead_in_s: 0.5,
             servo_rad: None,
+            holder_torsion_nm_per_rad: default_holder_torsion(),
         }
     }
 }
@@ -234,6 +253,13 @@ impl MotionConfig {
         if let Some(s) = self.servo_rad {
             if !s.is_finite() {
                 return Err(format!("motion servo_rad must be finite, got {s}"));
+            }
+        }
+        if let Some(k) = self.holder_torsion_nm_per_rad {
+            if !k.is_finite() || k <= 0.0 {
+                return Err(format!(
+                    "motion holder_torsion_nm_per_rad must be finite and > 0 (or absent for a rigid holder), got {k}"
+                ));
             }
         }
         Ok(())

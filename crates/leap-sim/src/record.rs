@@ -192,6 +192,23 @@ pub fn trajectory_for(
     ))
 }
 
+/// Where the top settles in the hand (see `MotionConfig::holder_torsion_nm_per_rad`):
+/// the pose the hand means, turned about the top's axis by the `phi` at which
+/// the lattice's axial torque balances the hold; rigid holder: unchanged.
+pub fn settle_in_hand(
+    spec: &RecordSpec,
+    model: &HsaModel,
+    pose: &Isometry3<f64>,
+    servo: f64,
+    twist_hint_rad: f64,
+    phi_guess_rad: f64,
+) -> (Isometry3<f64>, f64) {
+    match spec.motion.holder_torsion_nm_per_rad {
+        Some(k) => model.settle_in_holder(pose, servo, twist_hint_rad, k, phi_guess_rad),
+        None => (*pose, 0.0),
+    }
+}
+
 /// Record `spec` into `sink` (the caller finishes the sink).
 pub fn record(spec: &RecordSpec, sink: &mut dyn RowSink) -> Result<RecordStats, SimError> {
     record_with_progress(spec, sink, &NoProgress)
@@ -250,12 +267,16 @@ pub fn record_on_model(
     let mut sink_error: Option<DataError> = None;
     let mut prev_q = Quaternion::new(1.0, 0.0, 0.0, 0.0);
     let mut sample = [0.0; 13];
+    let mut phi_prev = 0.0;
 
     for i in 0..n_in as i64 {
         let t = (i - pre) as f64 * dt;
         let q = traj.coords_at(t);
         let pose = hand_pose(model, &q, servo, gain);
-        let w = model.step_near(&mut state, &pose, servo, hand_lattice_twist(model, &q), dt);
+        let hint = hand_lattice_twist(model, &q);
+        let (pose, phi) = settle_in_hand(spec, model, &pose, servo, hint, phi_prev);
+        phi_prev = phi;
+        let w = model.step_near(&mut state, &pose, servo, hint + phi, dt);
         let w = [w[0], w[1], w[2], w[3], w[4], w[5]];
         if w.iter().any(|v| !v.is_finite()) {
             return Err(SimError::NonFinite {
