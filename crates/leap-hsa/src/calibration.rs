@@ -24,6 +24,13 @@
 //! cut lowers the frame's stiffness by the measured ~14%; with the twist
 //! clamped the same frame is ~5x stiffer and one cut removes 40-55%.
 //!
+//! 4. [`SPREAD_SCALE`], the common scale of the specimen deviations
+//!    ([`crate::lattice::Deviations`]), so that the relative standard
+//!    deviation of the intact twist-free kz over [`SPREAD_SPECIMENS`] seeded
+//!    specimens equals that of the paper's five intact HSAs (0.36, 0.33,
+//!    0.34, 0.33, 0.34 N/mm: 3.6%). Five specimens make that target loose
+//!    (its own 95% interval is roughly 2-10%).
+//!
 //! Nothing else is fitted: the twist trend of the stiffness, the rest length
 //! along the twist, the holding torque, burns, the damage pattern in the
 //! other wrench components are predictions. [`fit`] re-runs the procedure;
@@ -50,6 +57,13 @@ pub const GLUE_LOG_MEAN: f64 = -0.10;
 /// so the paper's 9% spread is not reached; the fit gives ~5%.
 pub const GLUE_LOG_SD: f64 = 2.0;
 
+/// Common scale of the specimen deviations' standard deviations (fitted).
+pub const SPREAD_SCALE: f64 = 1.0585;
+/// Seeded specimens the spread fit averages over.
+pub const SPREAD_SPECIMENS: usize = 40;
+/// Relative sd of the paper's five intact spring constants.
+pub const TARGET_INTACT_RELATIVE_SD: f64 = 0.0360;
+
 /// The paper's targets.
 pub const TARGET_KZ_INTACT_N_PER_MM: f64 = 0.34;
 pub const TARGET_KZ_ONE_CUT_N_PER_MM: f64 = 0.292;
@@ -70,6 +84,27 @@ pub struct FitReport {
     pub repaired_change_sd: f64,
     /// Largest repaired change any glue factor can give (a rigid glued link).
     pub repaired_change_max: f64,
+    pub spread_scale: f64,
+    /// Relative sd of the intact kz over the specimens at the fitted scale.
+    pub intact_relative_sd: f64,
+}
+
+/// Relative sd of the intact twist-free kz over the fit's seeded specimens,
+/// deviations drawn with `scale`.
+pub fn intact_relative_sd(scale: f64, params: &Params) -> f64 {
+    let k: Vec<f64> = (0..SPREAD_SPECIMENS as u64)
+        .map(|i| {
+            let spec = HsaSpec::intact(Specimen::Seeded(0x5EED_0000 + i));
+            let dev = Deviations::with_spread(spec.specimen, scale);
+            condensed_at(&spec, &dev, 0.0, params)
+                .map(|(k, _)| kz_twist_free(&k))
+                .unwrap_or(f64::NAN)
+        })
+        .collect();
+    let n = k.len() as f64;
+    let m = k.iter().sum::<f64>() / n;
+    let var = k.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1.0);
+    var.sqrt() / m
 }
 
 fn kz(spec: &HsaSpec, params: &Params) -> f64 {
@@ -221,7 +256,20 @@ pub fn fit() -> FitReport {
     let repaired_change_max = (0..8)
         .map(|l| change(l, lnf[lnf.len() - 1]))
         .fold(f64::NEG_INFINITY, f64::max);
+    // 4. spread: bisect the scale (the sd grows with it, nearly linearly)
+    let (mut lo, mut hi) = (0.05f64, 4.0f64);
+    for _ in 0..20 {
+        let mid = 0.5 * (lo + hi);
+        if intact_relative_sd(mid, &base) < TARGET_INTACT_RELATIVE_SD {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    let spread_scale = 0.5 * (lo + hi);
     FitReport {
+        spread_scale,
+        intact_relative_sd: intact_relative_sd(spread_scale, &base),
         modulus_pa,
         wall_ratio,
         glue_log_mean,

@@ -79,9 +79,11 @@ pub struct Deviations {
     pub seed: u64,
 }
 
-/// Standard deviations of the specimen deviations (a few per cent, as FDM
-/// prints of one plate differ; the paper stresses actuator-to-actuator
-/// variability). Not fitted.
+/// Relative standard deviations of the specimen deviations (a few per cent,
+/// as FDM prints of one plate differ). Their proportions are assumed; their
+/// common scale [`crate::calibration::SPREAD_SCALE`] is fitted so that the
+/// spread of the intact spring constant over specimens matches the paper's
+/// five HSAs (0.33-0.36 N/mm, sd 3.6% of the mean).
 pub const SD_MODULUS: f64 = 0.025;
 pub const SD_LINK_WIDTH: f64 = 0.03;
 pub const SD_HINGE_WIDTH: f64 = 0.05;
@@ -98,6 +100,13 @@ fn normal(rng: &mut ChaCha8Rng) -> f64 {
 
 impl Deviations {
     pub fn of(specimen: Specimen) -> Deviations {
+        Deviations::with_spread(specimen, calibration::SPREAD_SCALE)
+    }
+
+    /// Deviations drawn with every standard deviation times `scale` (the
+    /// calibration's knob; `of` uses the fitted scale).
+    pub fn with_spread(specimen: Specimen, scale: f64) -> Deviations {
+        let sd = |v: f64| v * scale;
         match specimen {
             Specimen::Ideal => Deviations {
                 modulus: 1.0,
@@ -111,27 +120,27 @@ impl Deviations {
             },
             Specimen::Seeded(seed) => {
                 let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x0005_EED0_F4A5_u64);
-                let modulus = 1.0 + SD_MODULUS * normal(&mut rng);
+                let modulus = 1.0 + sd(SD_MODULUS) * normal(&mut rng);
                 let mut link_width = [1.0; 45];
                 for w in link_width.iter_mut() {
-                    *w = 1.0 + SD_LINK_WIDTH * normal(&mut rng);
+                    *w = 1.0 + sd(SD_LINK_WIDTH) * normal(&mut rng);
                 }
                 let mut hinge_width = [[1.0; 2]; 21];
                 for h in hinge_width.iter_mut() {
                     for w in h.iter_mut() {
-                        *w = 1.0 + SD_HINGE_WIDTH * normal(&mut rng);
+                        *w = 1.0 + sd(SD_HINGE_WIDTH) * normal(&mut rng);
                     }
                 }
                 let mut wall_width = [1.0; 24];
                 for w in wall_width.iter_mut() {
-                    *w = 1.0 + SD_LINK_WIDTH * normal(&mut rng);
+                    *w = 1.0 + sd(SD_LINK_WIDTH) * normal(&mut rng);
                 }
                 let mut strut_phase = [0.0; 3];
                 for p in strut_phase.iter_mut() {
-                    *p = SD_STRUT_PHASE_RAD * normal(&mut rng);
+                    *p = sd(SD_STRUT_PHASE_RAD) * normal(&mut rng);
                 }
-                let radius = 1.0 + SD_RADIUS * normal(&mut rng);
-                let length = 1.0 + SD_LENGTH * normal(&mut rng);
+                let radius = 1.0 + sd(SD_RADIUS) * normal(&mut rng);
+                let length = 1.0 + sd(SD_LENGTH) * normal(&mut rng);
                 Deviations {
                     modulus,
                     link_width,

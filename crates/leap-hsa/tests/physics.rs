@@ -353,6 +353,15 @@ fn calibration_constants_reproduce_the_paper_figures() {
         (fit.glue_log_sd - calibration::GLUE_LOG_SD).abs() < 0.051,
         "{fit:?}"
     );
+    // the specimen spread is fitted to the paper's five intact HSAs
+    assert!(
+        (fit.spread_scale / calibration::SPREAD_SCALE - 1.0).abs() < 0.02,
+        "{fit:?}"
+    );
+    assert!(
+        (fit.intact_relative_sd - calibration::TARGET_INTACT_RELATIVE_SD).abs() < 0.002,
+        "{fit:?}"
+    );
     let k = kz_twist_free(&model("").stiffness_at(0.0)) / 1e3;
     assert!((k - 0.34).abs() < 0.002, "{k}");
     let ratio = calibration::cut_ratio_mean(&Params::default());
