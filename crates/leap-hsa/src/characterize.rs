@@ -85,8 +85,12 @@ pub struct KzAtTwist {
     pub kz_n_per_mm: f64,
     pub kz_twist_clamped_n_per_mm: f64,
     pub kz_in_hand_n_per_mm: f64,
-    /// kz / kz(0 deg) - 1
+    /// kz / kz(0 deg) - 1 (twist-free)
     pub relative_change: f64,
+    /// The same with the twist held (as a servo holds it in Good et al.'s test).
+    pub relative_change_twist_clamped: f64,
+    /// The same in the recordings' hand holder.
+    pub relative_change_in_hand: f64,
 }
 
 #[derive(Clone, Debug, Serialize)]
@@ -290,20 +294,22 @@ pub fn characterize(specimens: usize, seed: u64) -> Characterization {
     match HsaModel::build(&HsaSpec::intact(Specimen::Ideal)) {
         Ok(ideal) => {
             let k0 = measure_kz(&ideal, 0.0, true);
+            let k0_clamped = measure_kz(&ideal, 0.0, false);
+            let k0_hand = measure_kz_in_holder(&ideal, 0.0, HAND_HOLDER_TORSION_NM_PER_RAD);
             for i in 0..=12 {
                 let d = 30.0 * i as f64;
                 let th = d.to_radians();
                 let k = measure_kz(&ideal, th, true);
+                let kc = measure_kz(&ideal, th, false);
+                let kh = measure_kz_in_holder(&ideal, th, HAND_HOLDER_TORSION_NM_PER_RAD);
                 kz_vs_twist.push(KzAtTwist {
                     twist_deg: d,
                     kz_n_per_mm: k / 1e3,
-                    kz_twist_clamped_n_per_mm: measure_kz(&ideal, th, false) / 1e3,
-                    kz_in_hand_n_per_mm: measure_kz_in_holder(
-                        &ideal,
-                        th,
-                        HAND_HOLDER_TORSION_NM_PER_RAD,
-                    ) / 1e3,
+                    kz_twist_clamped_n_per_mm: kc / 1e3,
+                    kz_in_hand_n_per_mm: kh / 1e3,
                     relative_change: k / k0 - 1.0,
+                    relative_change_twist_clamped: kc / k0_clamped - 1.0,
+                    relative_change_in_hand: kh / k0_hand - 1.0,
                 });
             }
             for i in 0..=15 {
@@ -458,22 +464,25 @@ impl Characterization {
         );
         let _ = writeln!(
             s,
-            "{:>8} {:>10} {:>8} {:>12}",
-            "twist", "kz N/mm", "change", "clamped N/mm"
+            "{:>8} {:>10} {:>8} {:>12} {:>8} {:>10} {:>8}",
+            "twist", "kz N/mm", "change", "clamped N/mm", "change", "hand N/mm", "change"
         );
         for r in &self.kz_vs_twist {
             let _ = writeln!(
                 s,
-                "{:>6.0}deg {:>10.3} {:>+7.1}% {:>12.2}",
+                "{:>6.0}deg {:>10.3} {:>+7.1}% {:>12.2} {:>+7.1}% {:>10.2} {:>+7.1}%",
                 r.twist_deg,
                 r.kz_n_per_mm,
                 100.0 * r.relative_change,
-                r.kz_twist_clamped_n_per_mm
+                r.kz_twist_clamped_n_per_mm,
+                100.0 * r.relative_change_twist_clamped,
+                r.kz_in_hand_n_per_mm,
+                100.0 * r.relative_change_in_hand
             );
         }
         let _ = writeln!(
             s,
-            "Good et al. (8 rows, a larger FPU50 HSA): kz {:+.0}% from 0 to 150 deg",
+            "Good et al. (8 rows, a larger FPU50 HSA, twist held by a servo): kz {:+.0}% from 0 to 150 deg",
             100.0 * self.paper.good_et_al_8_rows_kz_change_0_to_150_deg
         );
         let _ = writeln!(

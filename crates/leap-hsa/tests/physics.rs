@@ -759,3 +759,35 @@ fn a_hand_holder_settles_the_twist_and_sits_between_free_and_clamped() {
     let soft = leap_hsa::characterize::measure_kz_in_holder(&m, 0.0, 1e-3);
     assert!(soft < hand && soft > free, "{free} < {soft} < {hand}");
 }
+
+#[test]
+fn kz_rises_with_twist_like_good_et_al_with_the_twist_held() {
+    // Good et al. (8 rows): 0.45 N/mm at 0 deg, 0.725 N/mm at 150 deg, the
+    // twist held by the servo that applies it. Their relative trend, within 25%.
+    let want = 0.725 / 0.45 - 1.0;
+    let m = model("");
+    let th = 150f64.to_radians();
+    let clamped = measure_kz(&m, th, false) / measure_kz(&m, 0.0, false) - 1.0;
+    assert!(
+        (clamped / want - 1.0).abs() < 0.25,
+        "twist held: {clamped} vs {want}"
+    );
+    let k_h = leap_hsa::characterize::HAND_HOLDER_TORSION_NM_PER_RAD;
+    let k0 = leap_hsa::characterize::measure_kz_in_holder(&m, 0.0, k_h);
+    let hand = leap_hsa::characterize::measure_kz_in_holder(&m, th, k_h) / k0 - 1.0;
+    assert!(
+        (hand / want - 1.0).abs() < 0.25,
+        "in hand: {hand} vs {want}"
+    );
+    // no blow-up over the whole turn a hand or the wrist's servo gives: the
+    // in-hand stiffness rises and stays below 2.5x its untwisted value
+    let mut last = k0;
+    for d in (30..=360).step_by(30) {
+        let k = leap_hsa::characterize::measure_kz_in_holder(&m, (d as f64).to_radians(), k_h);
+        assert!(
+            k >= last * 0.999 && k < 2.5 * k0,
+            "{d} deg: {k} after {last} (k0 {k0})"
+        );
+        last = k;
+    }
+}
