@@ -14,8 +14,12 @@
 //!    relative change (over cut heights and the factor distribution) has the
 //!    mean (+1.2%) and standard deviation (9.0%) of the paper's five repaired
 //!    HSAs (+8.3, +9.1, -5.9, +6.1, -11.8 %), with the log-sd searched up to
-//!    2.0. A repair glues the link (factor f), bonds the hinges at its end
-//!    joints and fills the two wall cells beside it (wall factor max(1, f)).
+//!    2.0. A repair glues the link (factor f) and its glue blob spreads
+//!    [`GLUE_EXTENT_P`]-geometrically up to 2 levels each side: it bonds the
+//!    hinges at the joints it reaches and fills the wall cells beside them
+//!    (wall factor max(1, f)). The extent probability is fitted with the two
+//!    glue parameters; among the choices that meet both targets the least
+//!    extreme glue (smallest log-sd) is taken.
 //!
 //! The measurement, here as in [`crate::characterize`], is the twist-free Z
 //! stiffness at the relaxed pose: small Z displacement of the top, tilt and
@@ -39,7 +43,7 @@
 use serde::Serialize;
 
 use crate::damage::DamageState;
-use crate::lattice::{Deviations, Glue, Params};
+use crate::lattice::{glue_extent_weights, Deviations, Glue, GlueExtent, Params, MAX_GLUE_EXTENT};
 use crate::model::{condensed_at, kz_twist_free};
 use crate::spec::{HsaSpec, Specimen};
 
@@ -51,11 +55,13 @@ pub const MODULUS_PA: f64 = 3.0906e7;
 /// Modulus of the unreinforced wall struts relative to the reinforced ones (fitted).
 pub const WALL_RATIO: f64 = 0.16856;
 /// Log-normal glue joint stiffness factor: mean and sd of its logarithm (fitted).
-pub const GLUE_LOG_MEAN: f64 = -0.10;
-/// At the search bound (2.0): one glued link (with the glue that bonds its
-/// joints and fills the two cells beside it) can move kz by -10%..+12% only,
-/// so the paper's 9% spread is not reached; the fit gives ~5%.
-pub const GLUE_LOG_SD: f64 = 2.0;
+pub const GLUE_LOG_MEAN: f64 = -1.20;
+/// Just inside the search bound (2.0): the joint's quality varies a great
+/// deal from repair to repair (a failed joint is nearly a cut, a good one
+/// stiffer than the printed link), which with the glue blob below is what
+/// the paper's +-9% takes. Without the blob (one level of bonded hinges) the
+/// fit stalled at ~5% on the bound.
+pub const GLUE_LOG_SD: f64 = 1.95;
 
 /// Common scale of the specimen deviations' standard deviations (fitted).
 pub const SPREAD_SCALE: f64 = 1.0585;
@@ -63,6 +69,12 @@ pub const SPREAD_SCALE: f64 = 1.0585;
 pub const SPREAD_SPECIMENS: usize = 40;
 /// Relative sd of the paper's five intact spring constants.
 pub const TARGET_INTACT_RELATIVE_SD: f64 = 0.0360;
+
+/// Probability that a repair's glue spreads one level further, each side
+/// (geometric, at most [`MAX_GLUE_EXTENT`] levels; fitted). On its bound:
+/// every repair's blob reaches two levels each side of the link, bonding the
+/// hinges and filling the wall cells there (the most the model allows).
+pub const GLUE_EXTENT_P: f64 = 1.0;
 
 /// The paper's targets.
 pub const TARGET_KZ_INTACT_N_PER_MM: f64 = 0.34;
@@ -77,6 +89,7 @@ pub struct FitReport {
     pub wall_ratio: f64,
     pub glue_log_mean: f64,
     pub glue_log_sd: f64,
+    pub glue_extent_p: f64,
     /// What the fitted values give.
     pub kz_intact_n_per_mm: f64,
     pub cut_ratio_mean: f64,
@@ -181,6 +194,7 @@ pub fn fit() -> FitReport {
         modulus_pa: 1.0e9,
         wall_ratio: rho,
         glue: Glue::Fixed(1.0),
+        glue_extent: GlueExtent::Fixed(0),
     };
     // ratio rises with rho; bisect in log space
     let (mut lo, mut hi) = (0.01f64.ln(), 2.0f64.ln());
@@ -201,60 +215,84 @@ pub fn fit() -> FitReport {
         modulus_pa,
         wall_ratio,
         glue: Glue::Fixed(1.0),
+        glue_extent: GlueExtent::Fixed(0),
     };
     let k0 = kz(&HsaSpec::intact(Specimen::Ideal), &base);
     let lnf: Vec<f64> = (0..=24).map(|i| -6.0 + 0.5 * i as f64).collect();
-    let table: Vec<Vec<f64>> = (0..8)
-        .map(|l| {
-            lnf.iter()
-                .map(|&x| {
-                    let pr = Params {
-                        glue: Glue::Fixed(x.exp()),
-                        ..base
-                    };
-                    kz(&vc_spec(l, true), &pr) / k0 - 1.0
+    // table[extent][height][ln f]
+    let table: Vec<Vec<Vec<f64>>> = (0..=MAX_GLUE_EXTENT)
+        .map(|e| {
+            (0..8)
+                .map(|l| {
+                    lnf.iter()
+                        .map(|&x| {
+                            let pr = Params {
+                                glue: Glue::Fixed(x.exp()),
+                                glue_extent: GlueExtent::Fixed(e),
+                                ..base
+                            };
+                            kz(&vc_spec(l, true), &pr) / k0 - 1.0
+                        })
+                        .collect()
                 })
                 .collect()
         })
         .collect();
-    let change = |l: usize, x: f64| -> f64 {
+    let change = |e: usize, l: usize, x: f64| -> f64 {
         let u = ((x - lnf[0]) / 0.5).clamp(0.0, (lnf.len() - 1) as f64);
         let i = (u.floor() as usize).min(lnf.len() - 2);
         let t = u - i as f64;
-        table[l][i] * (1.0 - t) + table[l][i + 1] * t
+        table[e][l][i] * (1.0 - t) + table[e][l][i + 1] * t
     };
     let nodes = normal_nodes();
-    let moments = |mu: f64, sd: f64| -> (f64, f64) {
+    let moments = |mu: f64, sd: f64, p: f64| -> (f64, f64) {
+        let w = glue_extent_weights(p);
         let mut s1 = 0.0;
         let mut s2 = 0.0;
         let mut n = 0.0;
-        for l in 0..8 {
-            for &z in &nodes {
-                let d = change(l, mu + sd * z);
-                s1 += d;
-                s2 += d * d;
-                n += 1.0;
+        for (e, &we) in w.iter().enumerate() {
+            if we == 0.0 {
+                continue;
+            }
+            for l in 0..8 {
+                for &z in &nodes {
+                    let d = change(e, l, mu + sd * z);
+                    s1 += we * d;
+                    s2 += we * d * d;
+                    n += we;
+                }
             }
         }
         let m = s1 / n;
         (m, (s2 / n - m * m).max(0.0).sqrt())
     };
-    let mut best = (f64::INFINITY, 0.0, 0.0);
-    for i in 0..=140 {
-        let mu = -3.0 + 0.05 * i as f64;
-        for j in 1..=40 {
-            let sd = 0.05 * j as f64;
-            let (m, s) = moments(mu, sd);
-            let err = (m - TARGET_REPAIRED_MEAN).powi(2) + (s - TARGET_REPAIRED_SD).powi(2);
-            if err < best.0 {
-                best = (err, mu, sd);
+    let mut best = (f64::INFINITY, 0.0, 0.0, 0.0);
+    for k in 0..=10 {
+        let p = 0.1 * k as f64;
+        for i in 0..=140 {
+            let mu = -3.0 + 0.05 * i as f64;
+            for j in 1..=40 {
+                let sd = 0.05 * j as f64;
+                let (m, s) = moments(mu, sd, p);
+                let err = (m - TARGET_REPAIRED_MEAN).powi(2) + (s - TARGET_REPAIRED_SD).powi(2);
+                // Several (mu, sd, p) reach both targets; among those within
+                // 0.3 percentage points of both, take the least extreme glue
+                // (smallest sd of ln f), then the least spread.
+                let score = if err < 0.003f64.powi(2) {
+                    sd + 0.01 * p
+                } else {
+                    1e3 + err
+                };
+                if score < best.0 {
+                    best = (score, mu, sd, p);
+                }
             }
         }
     }
-    let (_, glue_log_mean, glue_log_sd) = best;
-    let (rm, rs) = moments(glue_log_mean, glue_log_sd);
+    let (_, glue_log_mean, glue_log_sd, glue_extent_p) = best;
+    let (rm, rs) = moments(glue_log_mean, glue_log_sd, glue_extent_p);
     let repaired_change_max = (0..8)
-        .map(|l| change(l, lnf[lnf.len() - 1]))
+        .map(|l| change(MAX_GLUE_EXTENT, l, lnf[lnf.len() - 1]))
         .fold(f64::NEG_INFINITY, f64::max);
     // 4. spread: bisect the scale (the sd grows with it, nearly linearly)
     let (mut lo, mut hi) = (0.05f64, 4.0f64);
@@ -274,6 +312,7 @@ pub fn fit() -> FitReport {
         wall_ratio,
         glue_log_mean,
         glue_log_sd,
+        glue_extent_p,
         kz_intact_n_per_mm: k0 / 1e3,
         cut_ratio_mean: cut_ratio_mean(&base),
         repaired_change_mean: rm,

@@ -110,6 +110,10 @@ pub struct Fitted {
     pub wall_ratio: f64,
     pub glue_log_mean: f64,
     pub glue_log_sd: f64,
+    /// Probability that a repair's glue blob spreads one more level each side.
+    pub glue_extent_p: f64,
+    /// Common scale of the specimen deviations.
+    pub spread_scale: f64,
 }
 
 #[derive(Clone, Debug, Serialize)]
@@ -364,6 +368,8 @@ pub fn characterize(specimens: usize, seed: u64) -> Characterization {
             wall_ratio: calibration::WALL_RATIO,
             glue_log_mean: calibration::GLUE_LOG_MEAN,
             glue_log_sd: calibration::GLUE_LOG_SD,
+            glue_extent_p: calibration::GLUE_EXTENT_P,
+            spread_scale: calibration::SPREAD_SCALE,
         },
         paper: PaperReference {
             intact_n_per_mm: PAPER_INTACT.to_vec(),
@@ -506,8 +512,8 @@ impl Characterization {
         let f = &self.fitted;
         let _ = writeln!(
             s,
-            "\nfitted: modulus {:.4e} Pa, wall/strut modulus ratio {:.4}, glue ln-factor N({:.2}, {:.2})",
-            f.modulus_pa, f.wall_ratio, f.glue_log_mean, f.glue_log_sd
+            "\nfitted: modulus {:.4e} Pa, wall/strut modulus ratio {:.4}, glue ln-factor N({:.2}, {:.2}), glue spread p {:.2}, specimen spread scale {:.4}",
+            f.modulus_pa, f.wall_ratio, f.glue_log_mean, f.glue_log_sd, f.glue_extent_p, f.spread_scale
         );
         for e in &self.errors {
             let _ = writeln!(s, "error: {e}");

@@ -166,6 +166,47 @@ pub fn glue_factor_for(seed: u64, coordinate: DamageCoordinate, log_mean: f64, l
     (log_mean + log_sd * z).exp()
 }
 
+/// How far the glue of a repair spreads beyond the re-joined link, in lattice
+/// levels on each side (a blob bonds the hinges and fills the wall cells it
+/// reaches): the amount of glue a hand applies varies from repair to repair.
+#[derive(Clone, Copy, Debug)]
+pub enum GlueExtent {
+    /// Every repair spreads this many levels (calibration tables).
+    Fixed(usize),
+    /// 0, 1 or 2 levels with probabilities `1 - p`, `p (1 - p)`, `p^2`.
+    Geometric(f64),
+}
+
+/// Largest spread of a glue blob [levels each side].
+pub const MAX_GLUE_EXTENT: usize = 2;
+
+/// Probability of each extent 0..=MAX_GLUE_EXTENT under `Geometric(p)`.
+pub fn glue_extent_weights(p: f64) -> [f64; MAX_GLUE_EXTENT + 1] {
+    [1.0 - p, p * (1.0 - p), p * p]
+}
+
+/// The spread of the glue of the repair of `coordinate` on the specimen of
+/// `seed`: its own stream per (specimen, coordinate).
+pub fn glue_extent_for(seed: u64, coordinate: DamageCoordinate, extent: GlueExtent) -> usize {
+    match extent {
+        GlueExtent::Fixed(e) => e.min(MAX_GLUE_EXTENT),
+        GlueExtent::Geometric(p) => {
+            let mut rng = ChaCha8Rng::seed_from_u64(
+                seed.wrapping_mul(0xD1B5_4A32_D192_ED03) ^ (0x6E_7E00 + coordinate.index() as u64),
+            );
+            let u: f64 = rng.random_range(0.0..1.0);
+            let w = glue_extent_weights(p);
+            if u < w[0] {
+                0
+            } else if u < w[0] + w[1] {
+                1
+            } else {
+                2
+            }
+        }
+    }
+}
+
 /// How glue joints are drawn.
 #[derive(Clone, Copy, Debug)]
 pub enum Glue {
@@ -183,6 +224,7 @@ pub struct Params {
     pub modulus_pa: f64,
     pub wall_ratio: f64,
     pub glue: Glue,
+    pub glue_extent: GlueExtent,
 }
 
 impl Default for Params {
@@ -194,6 +236,7 @@ impl Default for Params {
                 log_mean: calibration::GLUE_LOG_MEAN,
                 log_sd: calibration::GLUE_LOG_SD,
             },
+            glue_extent: GlueExtent::Geometric(calibration::GLUE_EXTENT_P),
         }
     }
 }
@@ -399,13 +442,17 @@ pub fn build_lattice(spec: &HsaSpec, dev: &Deviations, twist_h: f64, params: &Pa
                     let s = c.strut.index();
                     let lv = c.level as usize;
                     let f = glue_of(c);
+                    // ... as far as the blob spreads (extent levels each side)
+                    let e = glue_extent_for(dev.seed, *c, params.glue_extent);
                     match c.kind {
                         DamageKind::VerticalCut => {
-                            // ... and it fills the two cells beside the link
-                            for w in [s * 8 + lv, ((s + 2) % 3) * 8 + lv] {
-                                wall_glue[w] = wall_glue[w].max(f);
+                            // ... and it fills the cells beside the link
+                            for k in lv.saturating_sub(e)..=(lv + e).min(7) {
+                                for w in [s * 8 + k, ((s + 2) % 3) * 8 + k] {
+                                    wall_glue[w] = wall_glue[w].max(f);
+                                }
                             }
-                            for level in [lv, lv + 1] {
+                            for level in lv.saturating_sub(e)..=lv + 1 + e {
                                 if (1..=7).contains(&level) {
                                     glued_hinge[s * 7 + level - 1][0] = true;
                                     glued_hinge[((s + 2) % 3) * 7 + level - 1][1] = true;
@@ -413,9 +460,11 @@ pub fn build_lattice(spec: &HsaSpec, dev: &Deviations, twist_h: f64, params: &Pa
                             }
                         }
                         _ => {
-                            glued_hinge[s * 7 + lv] = [true, true];
-                            for w in [s * 8 + lv, s * 8 + lv + 1] {
-                                wall_glue[w] = wall_glue[w].max(f);
+                            for h in lv.saturating_sub(e)..=(lv + e).min(6) {
+                                glued_hinge[s * 7 + h] = [true, true];
+                            }
+                            for k in lv.saturating_sub(e)..=(lv + 1 + e).min(7) {
+                                wall_glue[s * 8 + k] = wall_glue[s * 8 + k].max(f);
                             }
                         }
                     }

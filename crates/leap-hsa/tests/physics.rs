@@ -353,6 +353,16 @@ fn calibration_constants_reproduce_the_paper_figures() {
         (fit.glue_log_sd - calibration::GLUE_LOG_SD).abs() < 0.051,
         "{fit:?}"
     );
+    assert!(
+        (fit.glue_extent_p - calibration::GLUE_EXTENT_P).abs() < 0.051,
+        "{fit:?}"
+    );
+    // the repair mechanism reaches the paper's spread (9%) and mean (+1.2%)
+    assert!(
+        (fit.repaired_change_sd - 0.09).abs() < 0.005
+            && (fit.repaired_change_mean - 0.0117).abs() < 0.005,
+        "{fit:?}"
+    );
     // the specimen spread is fitted to the paper's five intact HSAs
     assert!(
         (fit.spread_scale / calibration::SPREAD_SCALE - 1.0).abs() < 0.02,
