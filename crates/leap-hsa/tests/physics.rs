@@ -554,6 +554,7 @@ fn bad_poses_are_named_errors_and_good_poses_give_finite_wrenches() {
         x = (x * 9301.0 + 0.4929).fract();
         x - 0.5
     };
+    let mut accepted = 0;
     for _ in 0..2000 {
         let p = pose(
             [0.06 * next(), 0.06 * next(), 0.075 + 0.06 * next()],
@@ -561,10 +562,26 @@ fn bad_poses_are_named_errors_and_good_poses_give_finite_wrenches() {
         );
         let servo = 6.0 * next();
         if m.check_pose(&p, servo).is_ok() {
+            accepted += 1;
             let w = m.wrench_quasi_static(&p, servo);
             assert!(w.iter().all(|v| v.is_finite()), "{p:?} {servo}: {w:?}");
+            // The servo turns the lattice's base: turning the top and the servo
+            // together by a about the axis turns the wrench with them.
+            let a = 0.7;
+            let r = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), a);
+            let turned =
+                Isometry3::from_parts(Translation3::from(r * p.translation.vector), r * p.rotation);
+            let wt = m.wrench_quasi_static(&turned, servo + a);
+            let f = r * Vector3::new(w[0], w[1], w[2]);
+            let t = r * Vector3::new(w[3], w[4], w[5]);
+            let want = Vector6::new(f.x, f.y, f.z, t.x, t.y, t.z);
+            let scale = Vector6::new(1.0, 1.0, 1.0, 1.0 / 0.068, 1.0 / 0.068, 1.0 / 0.068);
+            let err = (wt - want).component_mul(&scale).norm();
+            let size = want.component_mul(&scale).norm().max(1e-3);
+            assert!(err < 1e-6 * size, "{p:?} {servo}: {wt:?} vs {want:?}");
         }
     }
+    assert!(accepted > 100, "only {accepted} random poses were in range");
 }
 
 #[test]
