@@ -25,6 +25,20 @@ use crate::spec::{HsaSpec, Specimen};
 /// Half-stroke of the Z spring measurement [m].
 pub const MEASURE_STROKE_M: f64 = 0.5e-3;
 
+/// Torsional stiffness of a hand holding the HSA's handle about its axis
+/// [N m/rad], the boundary condition of the recordings (leap-sim's
+/// `MotionConfig::holder_torsion_nm_per_rad`). A pinch of three fingertips on
+/// a handle of about 8 mm radius, each fingertip pad about 1 N/mm in
+/// tangential stiffness (the order reported for fingertip pads under small
+/// tangential loads): `3 x 1000 N/m x (0.008 m)^2 = 0.19 N m/rad`. The
+/// forearm's rotational stiffness (of order 1 N m/rad and more) is in series
+/// and stiffer, so the grip decides. An estimate, not a measurement. It is
+/// about 8x the lattice's own twist stiffness with everything else held
+/// (~0.025 N m/rad), so a hand nearly clamps the twist: recordings see an
+/// axial stiffness close to the twist-clamped one, not the twist-free
+/// figure the spring-constant test measures.
+pub const HAND_HOLDER_TORSION_NM_PER_RAD: f64 = 0.2;
+
 #[derive(Clone, Debug, Serialize)]
 pub struct Stats {
     pub mean: f64,
@@ -60,6 +74,9 @@ pub struct SpecimenRow {
     pub intact_twist_clamped_n_per_mm: f64,
     pub one_cut_twist_clamped_n_per_mm: f64,
     pub repaired_twist_clamped_n_per_mm: f64,
+    /// In the hand holder of the recordings ([`HAND_HOLDER_TORSION_NM_PER_RAD`]).
+    pub intact_in_hand_n_per_mm: f64,
+    pub one_cut_in_hand_n_per_mm: f64,
 }
 
 #[derive(Clone, Debug, Serialize)]
@@ -67,8 +84,13 @@ pub struct KzAtTwist {
     pub twist_deg: f64,
     pub kz_n_per_mm: f64,
     pub kz_twist_clamped_n_per_mm: f64,
-    /// kz / kz(0 deg) - 1
+    pub kz_in_hand_n_per_mm: f64,
+    /// kz / kz(0 deg) - 1 (twist-free)
     pub relative_change: f64,
+    /// The same with the twist held (as a servo holds it in Good et al.'s test).
+    pub relative_change_twist_clamped: f64,
+    /// The same in the recordings' hand holder.
+    pub relative_change_in_hand: f64,
 }
 
 #[derive(Clone, Debug, Serialize)]
@@ -88,6 +110,10 @@ pub struct Fitted {
     pub wall_ratio: f64,
     pub glue_log_mean: f64,
     pub glue_log_sd: f64,
+    /// Probability that a repair's glue blob spreads one more level each side.
+    pub glue_extent_p: f64,
+    /// Common scale of the specimen deviations.
+    pub spread_scale: f64,
 }
 
 #[derive(Clone, Debug, Serialize)]
@@ -109,6 +135,11 @@ pub struct Characterization {
     pub boundary_condition: String,
     pub kz_n_per_mm: KzTriple,
     pub kz_twist_clamped_n_per_mm: KzTriple,
+    /// The recordings' condition: the top in a hand of
+    /// [`HAND_HOLDER_TORSION_NM_PER_RAD`] (intact and one cut).
+    pub hand_holder_torsion_nm_per_rad: f64,
+    pub kz_in_hand_intact_n_per_mm: Stats,
+    pub kz_in_hand_one_cut_n_per_mm: Stats,
     pub repaired_relative_change: Vec<f64>,
     pub per_specimen: Vec<SpecimenRow>,
     /// Ideal specimen along the twist path (the handed, extending direction).
@@ -142,12 +173,12 @@ pub fn measure_kz(model: &HsaModel, twist: f64, twist_free: bool) -> f64 {
             )
         };
         if !twist_free {
-            return model.wrench_quasi_static(&pose_at(0.0), 0.0)[2];
+            return model.wrench_quasi_static_near(&pose_at(0.0), 0.0, twist)[2];
         }
         // Newton on the axial torque, held at its value in the rest pose
         // (the holding torque of the twisted HSA), finite-difference slope
-        let hold = model.wrench_quasi_static(&rest, 0.0)[5];
-        let tz = |dth: f64| model.wrench_quasi_static(&pose_at(dth), 0.0)[5] - hold;
+        let hold = model.wrench_quasi_static_near(&rest, 0.0, twist)[5];
+        let tz = |dth: f64| model.wrench_quasi_static_near(&pose_at(dth), 0.0, twist)[5] - hold;
         let mut th = 0.0;
         for _ in 0..12 {
             let h = 1e-4;
@@ -162,7 +193,41 @@ pub fn measure_kz(model: &HsaModel, twist: f64, twist_free: bool) -> f64 {
                 break;
             }
         }
-        model.wrench_quasi_static(&pose_at(th), 0.0)[2]
+        model.wrench_quasi_static_near(&pose_at(th), 0.0, twist)[2]
+    };
+    (fz_at(MEASURE_STROKE_M) - fz_at(-MEASURE_STROKE_M)) / (2.0 * MEASURE_STROKE_M)
+}
+
+/// Z spring constant [N/m] at the rest pose of lattice twist `twist` with the
+/// top held in a compliant holder of `k_holder` [N m/rad] (tilt and x, y
+/// held; the top turns until the axial torque balances the holder).
+pub fn measure_kz_in_holder(model: &HsaModel, twist: f64, k_holder: f64) -> f64 {
+    let rest = model.rest_pose(twist, 0.0);
+    let hold = model.wrench_quasi_static_near(&rest, 0.0, twist)[5];
+    // the holder is wound up so that it holds the twisted rest pose
+    let fz_at = |dz: f64| -> f64 {
+        let p = Isometry3::from_parts(
+            Translation3::from(rest.translation.vector + Vector3::new(0.0, 0.0, dz)),
+            rest.rotation,
+        );
+        // the holder's preload: rotate its zero so that phi = 0 at rest
+        let (mut phi, mut pose) = (0.0, p);
+        for _ in 0..30 {
+            let turned = p * UnitQuaternion::from_axis_angle(&Vector3::z_axis(), phi);
+            let tz = model.wrench_quasi_static_near(&turned, 0.0, twist + phi)[5] - hold;
+            let h = 1e-5;
+            let t2 = p * UnitQuaternion::from_axis_angle(&Vector3::z_axis(), phi + h);
+            let slope = (model.wrench_quasi_static_near(&t2, 0.0, twist + phi + h)[5] - hold - tz)
+                / h
+                + k_holder;
+            let step = (tz + k_holder * phi) / slope;
+            phi -= step;
+            pose = p * UnitQuaternion::from_axis_angle(&Vector3::z_axis(), phi);
+            if step.abs() < 1e-12 {
+                break;
+            }
+        }
+        model.wrench_quasi_static_near(&pose, 0.0, twist + phi)[2]
     };
     (fz_at(MEASURE_STROKE_M) - fz_at(-MEASURE_STROKE_M)) / (2.0 * MEASURE_STROKE_M)
 }
@@ -209,6 +274,16 @@ pub fn characterize(specimens: usize, seed: u64) -> Characterization {
                 intact_twist_clamped_n_per_mm: measure_kz(&m[0], 0.0, false) / 1e3,
                 one_cut_twist_clamped_n_per_mm: measure_kz(&m[1], 0.0, false) / 1e3,
                 repaired_twist_clamped_n_per_mm: measure_kz(&m[2], 0.0, false) / 1e3,
+                intact_in_hand_n_per_mm: measure_kz_in_holder(
+                    &m[0],
+                    0.0,
+                    HAND_HOLDER_TORSION_NM_PER_RAD,
+                ) / 1e3,
+                one_cut_in_hand_n_per_mm: measure_kz_in_holder(
+                    &m[1],
+                    0.0,
+                    HAND_HOLDER_TORSION_NM_PER_RAD,
+                ) / 1e3,
             }),
             Err(e) => errors.push(format!("specimen {s_seed}: {e}")),
         }
@@ -223,15 +298,22 @@ pub fn characterize(specimens: usize, seed: u64) -> Characterization {
     match HsaModel::build(&HsaSpec::intact(Specimen::Ideal)) {
         Ok(ideal) => {
             let k0 = measure_kz(&ideal, 0.0, true);
+            let k0_clamped = measure_kz(&ideal, 0.0, false);
+            let k0_hand = measure_kz_in_holder(&ideal, 0.0, HAND_HOLDER_TORSION_NM_PER_RAD);
             for i in 0..=12 {
                 let d = 30.0 * i as f64;
                 let th = d.to_radians();
                 let k = measure_kz(&ideal, th, true);
+                let kc = measure_kz(&ideal, th, false);
+                let kh = measure_kz_in_holder(&ideal, th, HAND_HOLDER_TORSION_NM_PER_RAD);
                 kz_vs_twist.push(KzAtTwist {
                     twist_deg: d,
                     kz_n_per_mm: k / 1e3,
-                    kz_twist_clamped_n_per_mm: measure_kz(&ideal, th, false) / 1e3,
+                    kz_twist_clamped_n_per_mm: kc / 1e3,
+                    kz_in_hand_n_per_mm: kh / 1e3,
                     relative_change: k / k0 - 1.0,
+                    relative_change_twist_clamped: kc / k0_clamped - 1.0,
+                    relative_change_in_hand: kh / k0_hand - 1.0,
                 });
             }
             for i in 0..=15 {
@@ -258,9 +340,11 @@ pub fn characterize(specimens: usize, seed: u64) -> Characterization {
         specimens,
         seed,
         boundary_condition: "twist-free: small Z displacement (+-0.5 mm) of the top about its relaxed pose, \
-            tilt and x, y held, the top free to turn about the axis (axial torque zero), as a hand-held or \
-            indenter test does; the calibration uses the same condition. kz_twist_clamped_n_per_mm holds \
-            the twist as well."
+            tilt and x, y held, the top free to turn about the axis (axial torque zero), as an indenter or \
+            a tensile tester's free-turning grip does; the calibration uses it because only this condition \
+            gives the measured ~14% drop per vertical cut (twist-clamped: 40-55%). kz_twist_clamped_n_per_mm \
+            holds the twist as well; kz_in_hand_* is the recordings' condition, the top in a hand's compliant \
+            grip (hand_holder_torsion_nm_per_rad)."
             .into(),
         kz_n_per_mm: KzTriple {
             intact: Stats::of(&col(&|r: &SpecimenRow| r.intact_n_per_mm)),
@@ -272,6 +356,9 @@ pub fn characterize(specimens: usize, seed: u64) -> Characterization {
             one_vertical_cut: Stats::of(&col(&|r: &SpecimenRow| r.one_cut_twist_clamped_n_per_mm)),
             repaired: Stats::of(&col(&|r: &SpecimenRow| r.repaired_twist_clamped_n_per_mm)),
         },
+        hand_holder_torsion_nm_per_rad: HAND_HOLDER_TORSION_NM_PER_RAD,
+        kz_in_hand_intact_n_per_mm: Stats::of(&col(&|r: &SpecimenRow| r.intact_in_hand_n_per_mm)),
+        kz_in_hand_one_cut_n_per_mm: Stats::of(&col(&|r: &SpecimenRow| r.one_cut_in_hand_n_per_mm)),
         repaired_relative_change,
         per_specimen: rows,
         kz_vs_twist,
@@ -281,6 +368,8 @@ pub fn characterize(specimens: usize, seed: u64) -> Characterization {
             wall_ratio: calibration::WALL_RATIO,
             glue_log_mean: calibration::GLUE_LOG_MEAN,
             glue_log_sd: calibration::GLUE_LOG_SD,
+            glue_extent_p: calibration::GLUE_EXTENT_P,
+            spread_scale: calibration::SPREAD_SCALE,
         },
         paper: PaperReference {
             intact_n_per_mm: PAPER_INTACT.to_vec(),
@@ -360,6 +449,13 @@ impl Characterization {
             .count();
         let _ = writeln!(
             s,
+            "in the recordings' hand holder ({} N m/rad about the axis): intact {:.3}, one cut {:.3} N/mm (mean)",
+            self.hand_holder_torsion_nm_per_rad,
+            self.kz_in_hand_intact_n_per_mm.mean,
+            self.kz_in_hand_one_cut_n_per_mm.mean
+        );
+        let _ = writeln!(
+            s,
             "repaired vs intact: {} below, {} above (paper: {})",
             below,
             self.repaired_relative_change.len() - below,
@@ -374,22 +470,25 @@ impl Characterization {
         );
         let _ = writeln!(
             s,
-            "{:>8} {:>10} {:>8} {:>12}",
-            "twist", "kz N/mm", "change", "clamped N/mm"
+            "{:>8} {:>10} {:>8} {:>12} {:>8} {:>10} {:>8}",
+            "twist", "kz N/mm", "change", "clamped N/mm", "change", "hand N/mm", "change"
         );
         for r in &self.kz_vs_twist {
             let _ = writeln!(
                 s,
-                "{:>6.0}deg {:>10.3} {:>+7.1}% {:>12.2}",
+                "{:>6.0}deg {:>10.3} {:>+7.1}% {:>12.2} {:>+7.1}% {:>10.2} {:>+7.1}%",
                 r.twist_deg,
                 r.kz_n_per_mm,
                 100.0 * r.relative_change,
-                r.kz_twist_clamped_n_per_mm
+                r.kz_twist_clamped_n_per_mm,
+                100.0 * r.relative_change_twist_clamped,
+                r.kz_in_hand_n_per_mm,
+                100.0 * r.relative_change_in_hand
             );
         }
         let _ = writeln!(
             s,
-            "Good et al. (8 rows, a larger FPU50 HSA): kz {:+.0}% from 0 to 150 deg",
+            "Good et al. (8 rows, a larger FPU50 HSA, twist held by a servo): kz {:+.0}% from 0 to 150 deg",
             100.0 * self.paper.good_et_al_8_rows_kz_change_0_to_150_deg
         );
         let _ = writeln!(
@@ -413,8 +512,8 @@ impl Characterization {
         let f = &self.fitted;
         let _ = writeln!(
             s,
-            "\nfitted: modulus {:.4e} Pa, wall/strut modulus ratio {:.4}, glue ln-factor N({:.2}, {:.2})",
-            f.modulus_pa, f.wall_ratio, f.glue_log_mean, f.glue_log_sd
+            "\nfitted: modulus {:.4e} Pa, wall/strut modulus ratio {:.4}, glue ln-factor N({:.2}, {:.2}), glue spread p {:.2}, specimen spread scale {:.4}",
+            f.modulus_pa, f.wall_ratio, f.glue_log_mean, f.glue_log_sd, f.glue_extent_p, f.spread_scale
         );
         for e in &self.errors {
             let _ = writeln!(s, "error: {e}");

@@ -79,9 +79,11 @@ pub struct Deviations {
     pub seed: u64,
 }
 
-/// Standard deviations of the specimen deviations (a few per cent, as FDM
-/// prints of one plate differ; the paper stresses actuator-to-actuator
-/// variability). Not fitted.
+/// Relative standard deviations of the specimen deviations (a few per cent,
+/// as FDM prints of one plate differ). Their proportions are assumed; their
+/// common scale [`crate::calibration::SPREAD_SCALE`] is fitted so that the
+/// spread of the intact spring constant over specimens matches the paper's
+/// five HSAs (0.33-0.36 N/mm, sd 3.6% of the mean).
 pub const SD_MODULUS: f64 = 0.025;
 pub const SD_LINK_WIDTH: f64 = 0.03;
 pub const SD_HINGE_WIDTH: f64 = 0.05;
@@ -98,6 +100,13 @@ fn normal(rng: &mut ChaCha8Rng) -> f64 {
 
 impl Deviations {
     pub fn of(specimen: Specimen) -> Deviations {
+        Deviations::with_spread(specimen, calibration::SPREAD_SCALE)
+    }
+
+    /// Deviations drawn with every standard deviation times `scale` (the
+    /// calibration's knob; `of` uses the fitted scale).
+    pub fn with_spread(specimen: Specimen, scale: f64) -> Deviations {
+        let sd = |v: f64| v * scale;
         match specimen {
             Specimen::Ideal => Deviations {
                 modulus: 1.0,
@@ -111,27 +120,27 @@ impl Deviations {
             },
             Specimen::Seeded(seed) => {
                 let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x0005_EED0_F4A5_u64);
-                let modulus = 1.0 + SD_MODULUS * normal(&mut rng);
+                let modulus = 1.0 + sd(SD_MODULUS) * normal(&mut rng);
                 let mut link_width = [1.0; 45];
                 for w in link_width.iter_mut() {
-                    *w = 1.0 + SD_LINK_WIDTH * normal(&mut rng);
+                    *w = 1.0 + sd(SD_LINK_WIDTH) * normal(&mut rng);
                 }
                 let mut hinge_width = [[1.0; 2]; 21];
                 for h in hinge_width.iter_mut() {
                     for w in h.iter_mut() {
-                        *w = 1.0 + SD_HINGE_WIDTH * normal(&mut rng);
+                        *w = 1.0 + sd(SD_HINGE_WIDTH) * normal(&mut rng);
                     }
                 }
                 let mut wall_width = [1.0; 24];
                 for w in wall_width.iter_mut() {
-                    *w = 1.0 + SD_LINK_WIDTH * normal(&mut rng);
+                    *w = 1.0 + sd(SD_LINK_WIDTH) * normal(&mut rng);
                 }
                 let mut strut_phase = [0.0; 3];
                 for p in strut_phase.iter_mut() {
-                    *p = SD_STRUT_PHASE_RAD * normal(&mut rng);
+                    *p = sd(SD_STRUT_PHASE_RAD) * normal(&mut rng);
                 }
-                let radius = 1.0 + SD_RADIUS * normal(&mut rng);
-                let length = 1.0 + SD_LENGTH * normal(&mut rng);
+                let radius = 1.0 + sd(SD_RADIUS) * normal(&mut rng);
+                let length = 1.0 + sd(SD_LENGTH) * normal(&mut rng);
                 Deviations {
                     modulus,
                     link_width,
@@ -157,6 +166,47 @@ pub fn glue_factor_for(seed: u64, coordinate: DamageCoordinate, log_mean: f64, l
     (log_mean + log_sd * z).exp()
 }
 
+/// How far the glue of a repair spreads beyond the re-joined link, in lattice
+/// levels on each side (a blob bonds the hinges and fills the wall cells it
+/// reaches): the amount of glue a hand applies varies from repair to repair.
+#[derive(Clone, Copy, Debug)]
+pub enum GlueExtent {
+    /// Every repair spreads this many levels (calibration tables).
+    Fixed(usize),
+    /// 0, 1 or 2 levels with probabilities `1 - p`, `p (1 - p)`, `p^2`.
+    Geometric(f64),
+}
+
+/// Largest spread of a glue blob [levels each side].
+pub const MAX_GLUE_EXTENT: usize = 2;
+
+/// Probability of each extent 0..=MAX_GLUE_EXTENT under `Geometric(p)`.
+pub fn glue_extent_weights(p: f64) -> [f64; MAX_GLUE_EXTENT + 1] {
+    [1.0 - p, p * (1.0 - p), p * p]
+}
+
+/// The spread of the glue of the repair of `coordinate` on the specimen of
+/// `seed`: its own stream per (specimen, coordinate).
+pub fn glue_extent_for(seed: u64, coordinate: DamageCoordinate, extent: GlueExtent) -> usize {
+    match extent {
+        GlueExtent::Fixed(e) => e.min(MAX_GLUE_EXTENT),
+        GlueExtent::Geometric(p) => {
+            let mut rng = ChaCha8Rng::seed_from_u64(
+                seed.wrapping_mul(0xD1B5_4A32_D192_ED03) ^ (0x6E_7E00 + coordinate.index() as u64),
+            );
+            let u: f64 = rng.random_range(0.0..1.0);
+            let w = glue_extent_weights(p);
+            if u < w[0] {
+                0
+            } else if u < w[0] + w[1] {
+                1
+            } else {
+                2
+            }
+        }
+    }
+}
+
 /// How glue joints are drawn.
 #[derive(Clone, Copy, Debug)]
 pub enum Glue {
@@ -174,6 +224,7 @@ pub struct Params {
     pub modulus_pa: f64,
     pub wall_ratio: f64,
     pub glue: Glue,
+    pub glue_extent: GlueExtent,
 }
 
 impl Default for Params {
@@ -185,6 +236,7 @@ impl Default for Params {
                 log_mean: calibration::GLUE_LOG_MEAN,
                 log_sd: calibration::GLUE_LOG_SD,
             },
+            glue_extent: GlueExtent::Geometric(calibration::GLUE_EXTENT_P),
         }
     }
 }
@@ -390,13 +442,17 @@ pub fn build_lattice(spec: &HsaSpec, dev: &Deviations, twist_h: f64, params: &Pa
                     let s = c.strut.index();
                     let lv = c.level as usize;
                     let f = glue_of(c);
+                    // ... as far as the blob spreads (extent levels each side)
+                    let e = glue_extent_for(dev.seed, *c, params.glue_extent);
                     match c.kind {
                         DamageKind::VerticalCut => {
-                            // ... and it fills the two cells beside the link
-                            for w in [s * 8 + lv, ((s + 2) % 3) * 8 + lv] {
-                                wall_glue[w] = wall_glue[w].max(f);
+                            // ... and it fills the cells beside the link
+                            for k in lv.saturating_sub(e)..=(lv + e).min(7) {
+                                for w in [s * 8 + k, ((s + 2) % 3) * 8 + k] {
+                                    wall_glue[w] = wall_glue[w].max(f);
+                                }
                             }
-                            for level in [lv, lv + 1] {
+                            for level in lv.saturating_sub(e)..=lv + 1 + e {
                                 if (1..=7).contains(&level) {
                                     glued_hinge[s * 7 + level - 1][0] = true;
                                     glued_hinge[((s + 2) % 3) * 7 + level - 1][1] = true;
@@ -404,9 +460,11 @@ pub fn build_lattice(spec: &HsaSpec, dev: &Deviations, twist_h: f64, params: &Pa
                             }
                         }
                         _ => {
-                            glued_hinge[s * 7 + lv] = [true, true];
-                            for w in [s * 8 + lv, s * 8 + lv + 1] {
-                                wall_glue[w] = wall_glue[w].max(f);
+                            for h in lv.saturating_sub(e)..=(lv + e).min(6) {
+                                glued_hinge[s * 7 + h] = [true, true];
+                            }
+                            for k in lv.saturating_sub(e)..=(lv + 1 + e).min(7) {
+                                wall_glue[s * 8 + k] = wall_glue[s * 8 + k].max(f);
                             }
                         }
                     }
