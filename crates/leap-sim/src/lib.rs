@@ -9,6 +9,7 @@
 //! * [`resample`]: zero-phase anti-alias filter and 360 Hz to 100 Hz conversion.
 //! * [`record`]: [`record`] (streaming to a `RowSink`), [`record_segment`] (in
 //!   memory) and [`evaluate_wrenches`] (quasi-static, for `leap sim wrench`).
+//! * [`events`]: damage events during a recording (cut, burn, repair).
 //! * [`campaign`]: the paper's training campaign, [`run_campaign`] to a folder
 //!   with a manifest, [`campaign_segments`] in memory.
 //! * [`wrist`]: the paper's 6-DoF soft wrist: six twin HSAs on a mechanism
@@ -19,6 +20,7 @@
 
 pub mod campaign;
 pub mod error;
+pub mod events;
 pub mod motion;
 pub mod record;
 pub mod resample;
@@ -31,13 +33,14 @@ pub use campaign::{
     CampaignManifest, CampaignPlan, Condition, ManifestItem, Role, CAMPAIGN_HANDEDNESS,
 };
 pub use error::SimError;
+pub use events::{DamageAction, DamageEvent, DamageSchedule, Stage, BURN_RAMP_S};
 /// Long simulations report through the method's progress hook, so one adaptor
 /// (the CLI's bar) serves recordings, campaigns and training alike.
 pub use leap_method::{NoProgress, Progress};
 pub use motion::{Behaviour, HandCoords, HandTrajectory, MotionConfig, MotionWeights};
 pub use record::{
     evaluate_wrenches, record, record_on_model, record_segment, record_segment_with_progress,
-    record_with_progress, RecordSpec, RecordStats,
+    record_with_events, record_with_progress, RecordSpec, RecordStats,
 };
 pub use resample::{resample_signals, Resampler};
 pub use sensors::{SensorConfig, SensorState};

@@ -8,14 +8,18 @@
 //! motion and the sensor noise draw from two streams derived from the
 //! recording's seed, the specimen's deviations from the specimen's own seed.
 //!
+//! A recording can also go through damage events ([`record_with_events`]): the
+//! lattice changes mid-recording while motion, memory and sensors carry on.
+//!
 //! Also here: the quasi-static evaluation behind `leap sim wrench`.
 
 use leap_data::{DataError, Row, RowSink, Segment};
-use leap_hsa::{HsaModel, HsaSpec};
+use leap_hsa::{HsaModel, HsaSpec, HsaState};
 use nalgebra::{Isometry3, Quaternion, UnitQuaternion};
 use serde::{Deserialize, Serialize};
 
 use crate::error::SimError;
+use crate::events::DamageSchedule;
 use crate::motion::{physics_servo, HandCoords, HandTrajectory, MotionConfig};
 use crate::resample::Resampler;
 use crate::sensors::{SensorConfig, SensorState};
@@ -190,21 +194,35 @@ pub fn trajectory_for(
     model: &HsaModel,
     tail_s: f64,
 ) -> Result<HandTrajectory, SimError> {
+    trajectory_for_models(spec, &[model], tail_s)
+}
+
+/// As [`trajectory_for`], feasible on every model: a recording whose lattice changes
+/// (damage events) moves only where each of its lattices can go.
+pub fn trajectory_for_models(
+    spec: &RecordSpec,
+    models: &[&HsaModel],
+    tail_s: f64,
+) -> Result<HandTrajectory, SimError> {
     let servo = physics_servo(&spec.motion);
     let gain = spec.motion.bend_tilt_gain;
-    let rest = model.rest_pose(0.0, servo);
-    model
-        .check_pose(&rest, servo)
-        .map_err(|source| SimError::Model {
-            what: format!("{} (rest pose)", spec.specimen_name),
-            source,
-        })?;
+    for model in models {
+        let rest = model.rest_pose(0.0, servo);
+        model
+            .check_pose(&rest, servo)
+            .map_err(|source| SimError::Model {
+                what: format!("{} (rest pose)", spec.specimen_name),
+                source,
+            })?;
+    }
     let mut feasible = |q: &HandCoords| {
         let big = q.scaled(FEASIBILITY_MARGIN);
-        on_intended_branch(model, &big)
-            && model
-                .check_pose(&hand_pose(model, &big, servo, gain), servo)
-                .is_ok()
+        // The hand moves in the frame of the first lattice; a later lattice must
+        // accept the same pose.
+        let pose = hand_pose(models[0], &big, servo, gain);
+        models
+            .iter()
+            .all(|model| on_intended_branch(model, &big) && model.check_pose(&pose, servo).is_ok())
     };
     Ok(HandTrajectory::generate(
         &spec.motion,
@@ -244,18 +262,84 @@ pub fn record_on_model(
     progress: &dyn Progress,
 ) -> Result<RecordStats, SimError> {
     spec.validate()?;
+    let stages = [ModelStage {
+        t_start_s: 0.0,
+        ramp_s: 0.0,
+        model,
+        label: spec.damage_label(),
+    }];
+    record_stages(spec, &stages, sink, progress)
+}
+
+/// Record `spec` with damage events: `spec.hsa` is the HSA at t = 0, and the
+/// schedule changes its lattice during the recording (see [`crate::events`]). The
+/// motion is feasible on every lattice of the schedule; the motion, the viscoelastic
+/// memory and the sensors carry across the events; the `damage` column switches at
+/// each event's time.
+pub fn record_with_events(
+    spec: &RecordSpec,
+    schedule: &DamageSchedule,
+    sink: &mut dyn RowSink,
+    progress: &dyn Progress,
+) -> Result<RecordStats, SimError> {
+    spec.validate()?;
+    let stages = schedule.stages(&spec.hsa, spec.seconds)?;
+    let models: Vec<HsaModel> = stages
+        .iter()
+        .map(|st| {
+            HsaModel::build(&st.hsa).map_err(|source| SimError::Model {
+                what: format!("{} [{}]", spec.specimen_name, st.hsa.damage),
+                source,
+            })
+        })
+        .collect::<Result<_, _>>()?;
+    let staged: Vec<ModelStage> = stages
+        .iter()
+        .zip(&models)
+        .map(|(st, model)| ModelStage {
+            t_start_s: st.t_start_s,
+            ramp_s: st.ramp_s,
+            model,
+            label: st.hsa.damage.without(&st.hsa.repairs).to_string(),
+        })
+        .collect();
+    record_stages(spec, &staged, sink, progress)
+}
+
+/// One lattice of a recording: in force from `t_start_s`, blended in over `ramp_s`.
+struct ModelStage<'a> {
+    t_start_s: f64,
+    ramp_s: f64,
+    model: &'a HsaModel,
+    /// The `damage` column from `t_start_s` on.
+    label: String,
+}
+
+/// The physics and instrument loop over one or more lattices (`stages[0]` from
+/// t = 0; later stages in time order).
+fn record_stages(
+    spec: &RecordSpec,
+    stages: &[ModelStage],
+    sink: &mut dyn RowSink,
+    progress: &dyn Progress,
+) -> Result<RecordStats, SimError> {
+    let model = stages[0].model;
     let n_out = spec.output_rows();
     let dt = 1.0 / spec.sample_hz;
     let mut resampler = Resampler::new(13, spec.sample_hz, spec.output_hz);
     let n_in = resampler.inputs_needed(n_out);
     let pre = resampler.pre_roll() as i64;
     let tail_s = (n_in as f64 - pre as f64) / spec.sample_hz - spec.seconds + 1.0;
-    let mut traj = trajectory_for(spec, model, tail_s.max(1.0))?;
+    let all: Vec<&HsaModel> = stages.iter().map(|s| s.model).collect();
+    let mut traj = trajectory_for_models(spec, &all, tail_s.max(1.0))?;
     let servo = physics_servo(&spec.motion);
     let gain = spec.motion.bend_tilt_gain;
     let mut sensors = SensorState::new(&spec.sensors, dt, derive_seed(spec.seed, 2));
+    // `state` belongs to the current stage; during a ramp `previous` keeps stepping the
+    // lattice being left, both from the same memory at the event.
+    let mut stage = 0usize;
     let mut state = model.new_state();
-    let damage = spec.damage_label();
+    let mut previous: Option<HsaState> = None;
 
     let mut row = Row {
         t_s: 0.0,
@@ -264,8 +348,9 @@ pub fn record_on_model(
         wrench: [0.0; 6],
         servo_rad: spec.motion.servo_rad,
         specimen: spec.specimen_name.clone(),
-        damage,
+        damage: stages[0].label.clone(),
     };
+    let mut label_stage = 0usize;
     let mut sum_sq = [0.0; 6];
     let mut max_abs = [0.0f64; 6];
     let mut rows = 0u64;
@@ -276,9 +361,29 @@ pub fn record_on_model(
 
     for i in 0..n_in as i64 {
         let t = (i - pre) as f64 * dt;
+        while stage + 1 < stages.len() && t >= stages[stage + 1].t_start_s {
+            stage += 1;
+            previous = Some(state.clone());
+        }
         let q = traj.coords_at(t);
         let pose = hand_pose(model, &q, servo, gain);
-        let w = model.step(&mut state, &pose, servo, dt);
+        let cur = &stages[stage];
+        let w_new = cur.model.step(&mut state, &pose, servo, dt);
+        let blend = if cur.ramp_s > 0.0 {
+            ((t - cur.t_start_s) / cur.ramp_s).clamp(0.0, 1.0)
+        } else {
+            1.0
+        };
+        let w = match previous.as_mut() {
+            Some(prev_state) if blend < 1.0 => {
+                let w_old = stages[stage - 1].model.step(prev_state, &pose, servo, dt);
+                w_old * (1.0 - blend) + w_new * blend
+            }
+            _ => {
+                previous = None;
+                w_new
+            }
+        };
         let w = [w[0], w[1], w[2], w[3], w[4], w[5]];
         if w.iter().any(|v| !v.is_finite()) {
             return Err(SimError::NonFinite {
@@ -306,6 +411,10 @@ pub fn record_on_model(
                 return;
             }
             row.t_s = k as f64 / spec.output_hz;
+            while label_stage + 1 < stages.len() && row.t_s >= stages[label_stage + 1].t_start_s {
+                label_stage += 1;
+                row.damage.clone_from(&stages[label_stage].label);
+            }
             row.p_m = [v[0], v[1], v[2]];
             let uq = UnitQuaternion::from_quaternion(Quaternion::new(v[3], v[4], v[5], v[6]));
             let uq = uq.quaternion();

@@ -1,0 +1,62 @@
+//! Damage events during one recording: the damage column switches at the event time,
+//! the recording before the event is the recording of the intact HSA (motion, memory
+//! and sensors carry on, nothing restarts), and the lattice after the event loads the
+//! hand differently.
+
+use leap_data::{MemorySink, RowSink};
+use leap_hsa::{HsaSpec, Specimen};
+use leap_sim::{record_segment, record_with_events, DamageSchedule, NoProgress, RecordSpec};
+
+fn record_events(spec: &RecordSpec, schedule: &str) -> Vec<leap_data::Segment> {
+    let schedule = DamageSchedule::parse(schedule).unwrap();
+    let mut sink = MemorySink::new();
+    record_with_events(spec, &schedule, &mut sink, &NoProgress).unwrap();
+    let segs = sink.take_segments();
+    Box::new(sink).finish().unwrap();
+    segs
+}
+
+#[test]
+fn a_cut_switches_the_damage_column_and_carries_the_recording_on() {
+    let spec = RecordSpec::new(HsaSpec::intact(Specimen::Seeded(7)), "ev", 8.0, 11);
+    let segs = record_events(&spec, "4s: cut VC A1");
+    assert_eq!(segs.len(), 2, "one segment per damage state");
+    assert_eq!(segs[0].damage, "");
+    assert_eq!(segs[1].damage, "VC A1");
+    assert_eq!(
+        segs[1].t_s[0], 4.0,
+        "the damage column switches at the event time"
+    );
+    assert_eq!(segs[0].len() + segs[1].len(), 800);
+    // Before the event (minus the filter's reach) the rows are those of the intact HSA.
+    let intact = record_segment(&spec).unwrap();
+    let before = (0..segs[0].len())
+        .filter(|&k| segs[0].t_s[k] < 3.8)
+        .collect::<Vec<_>>();
+    for &k in &before {
+        assert_eq!(segs[0].poses[k], intact.poses[k]);
+        for c in 0..6 {
+            assert!(
+                (segs[0].wrenches[k][c] - intact.wrenches[k][c]).abs() < 1e-12,
+                "row {k} differs before the event"
+            );
+        }
+    }
+    // The same poses after the event, but the cut lattice pushes back differently.
+    let off = segs[0].len();
+    let mut diff = 0.0f64;
+    for k in 0..segs[1].len() {
+        assert_eq!(segs[1].poses[k], intact.poses[off + k]);
+        diff = diff.max((segs[1].wrenches[k][5] - intact.wrenches[off + k][5]).abs());
+    }
+    assert!(diff > 1e-3, "a vertical cut barely changed Tz: {diff} N m");
+}
+
+#[test]
+fn a_burn_ramps_in_and_a_repair_restores_the_label() {
+    let spec = RecordSpec::new(HsaSpec::intact(Specimen::Seeded(2)), "ev2", 10.0, 3);
+    let segs = record_events(&spec, "2s: cut VC B1; 4s: burn B C2; 8s: repair VC B1");
+    let labels: Vec<&str> = segs.iter().map(|s| s.damage.as_str()).collect();
+    assert_eq!(labels, ["", "VC B1", "VC B1, B C2", "B C2"]);
+    assert_eq!(segs[3].t_s[0], 8.0);
+}
