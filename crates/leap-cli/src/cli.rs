@@ -208,6 +208,11 @@ pub struct RecordArgs {
     /// Output format (default: from the extension of --out).
     #[arg(long, value_enum)]
     pub format: Option<FormatArg>,
+    /// Damage events during the recording, e.g. "30s: cut VC A1; 75s: burn B C2; 140s:
+    /// repair VC A1", or a TOML file ([[event]] t_s, action, coordinate). The list is
+    /// written beside the output as <out>.events.json.
+    #[arg(long)]
+    pub events: Option<String>,
 }
 
 #[derive(Debug, Args)]

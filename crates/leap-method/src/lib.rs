@@ -12,6 +12,8 @@
 //! [`predict_adapted`] (batched) or [`AdaptedPredictor`] (one sample at a time).
 //! Mechanisms of several actuators on one F/T sensor: [`multi`] (one shared ensemble,
 //! per-actuator weights), with references from known payloads in [`reference`].
+//! While the actuator works: [`online`] (recursive weights with forgetting, damage-event
+//! detection, sensor-fault hold).
 
 // Numeric kernels index several parallel arrays by the same loop variable;
 // iterator chains would obscure the formulas they implement.
@@ -28,6 +30,7 @@ pub mod metrics;
 pub mod mlp;
 pub mod model;
 pub mod multi;
+pub mod online;
 pub mod predict;
 pub mod progress;
 pub mod reference;
@@ -55,6 +58,10 @@ pub use model::{LeapModel, ModelConfig};
 pub use multi::{
     adapt_multi, carried_member_outputs, carry_wrench, predict_multi, ActuatorInputs,
     MultiAdaptation, MultiEnsembleWeights, MultiWindow,
+};
+pub use online::{
+    member_rows, DetectedEvent, DetectorConfig, MemberEvaluator, OnlineAdapter, OnlineConfig,
+    OnlineStep, SampleStatus, SensorFault,
 };
 pub use predict::{predict_adapted, AdaptedPredictor};
 pub use progress::{NoProgress, Progress};

@@ -236,13 +236,41 @@ pub fn record(args: RecordArgs) -> Result<()> {
         .clone()
         .unwrap_or_else(|| specimen_name(&args.hsa));
     let rs = leap_sim::RecordSpec::new(spec, name.clone(), args.seconds, args.seed);
+    let schedule = match &args.events {
+        Some(text) => Some(damage_schedule(text)?),
+        None => None,
+    };
+    if let Some(s) = &schedule {
+        // Checked before anything is written.
+        s.stages(&rs.hsa, rs.seconds).with_context(|| {
+            format!(
+                "--events {text:?}",
+                text = args.events.as_deref().unwrap_or("")
+            )
+        })?;
+    }
     let format = io::output_format(&args.out, args.format);
     let mut sink = leap_data::create_writer(&args.out, format)
         .with_context(|| format!("creating {}", args.out.display()))?;
-    let stats = leap_sim::record(&rs, sink.as_mut())
-        .with_context(|| format!("recording {} into {}", name, args.out.display()))?;
+    let stats = match &schedule {
+        Some(s) => leap_sim::record_with_events(&rs, s, sink.as_mut(), &leap_sim::NoProgress),
+        None => leap_sim::record(&rs, sink.as_mut()),
+    }
+    .with_context(|| format!("recording {} into {}", name, args.out.display()))?;
     sink.finish()
         .with_context(|| format!("finishing {}", args.out.display()))?;
+    if let Some(s) = &schedule {
+        let path = events_path(&args.out);
+        let file = EventsFile {
+            specimen: name.clone(),
+            initial_damage: rs.damage_label(),
+            seconds: rs.seconds,
+            burn_ramp_s: leap_sim::BURN_RAMP_S,
+            events: s.events.clone(),
+        };
+        io::write_json(&path, &file)?;
+        println!("{} damage events -> {}", s.events.len(), path.display());
+    }
     println!(
         "recorded {:.1} s of {} [{}] -> {} ({} rows)",
         args.seconds,
@@ -252,6 +280,37 @@ pub fn record(args: RecordArgs) -> Result<()> {
         stats.rows
     );
     Ok(())
+}
+
+/// The damage events of a recording, written beside it (`<recording>.events.json`):
+/// the dataset formats carry the damage per row, this file carries when and how
+/// each change happened.
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
+pub struct EventsFile {
+    pub specimen: String,
+    pub initial_damage: String,
+    pub seconds: f64,
+    pub burn_ramp_s: f64,
+    pub events: Vec<leap_sim::DamageEvent>,
+}
+
+/// Where the events of the recording `out` are written.
+pub fn events_path(out: &Path) -> std::path::PathBuf {
+    let mut name = out.file_name().unwrap_or_default().to_os_string();
+    name.push(".events.json");
+    out.with_file_name(name)
+}
+
+/// `--events`: a schedule inline, or a TOML file of `[[event]]` tables.
+pub fn damage_schedule(text: &str) -> Result<leap_sim::DamageSchedule> {
+    let path = Path::new(text.trim());
+    if path.extension().is_some_and(|e| e == "toml") {
+        let body = std::fs::read_to_string(path)
+            .with_context(|| format!("--events: reading {}", path.display()))?;
+        return toml::from_str(&body)
+            .with_context(|| format!("--events: {} is not a damage schedule", path.display()));
+    }
+    leap_sim::DamageSchedule::parse(text).with_context(|| format!("--events {text:?}"))
 }
 
 // ---------------------------------------------------------------- campaign
