@@ -31,6 +31,9 @@ pub enum Command {
     Diagnose(DiagnoseArgs),
     /// Mean squared error of an adapted ensemble on a recording, per wrench component.
     Eval(EvalArgs),
+    /// Replay a recording through online adaptation: weights tracked sample by sample,
+    /// damage events detected, sensor faults held; CSV + JSON + a PNG of the error.
+    Track(crate::cmd::track::TrackArgs),
     /// The paper's studies on the embedded simulator: single HSAs, the 6-DoF wrist, tracing.
     Demo(DemoArgs),
     /// Turn a ROS 2 bag (MCAP) into a dataset file: decode, time-align, resample.

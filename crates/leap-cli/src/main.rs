@@ -54,6 +54,7 @@ fn run(args: cli::Cli) -> anyhow::Result<()> {
         Command::Predict(a) => cmd::predict::run(a),
         Command::Diagnose(a) => cmd::diagnose::run(a),
         Command::Eval(a) => cmd::eval::run(a),
+        Command::Track(a) => cmd::track::run(a),
         Command::Demo(a) => demo::run(a),
         Command::Import(a) => cmd::bag::import(a),
         Command::Export(a) => cmd::bag::export(a),

@@ -396,8 +396,10 @@ impl ChangeDetector {
     fn update(&mut self, e: &[f64; 6]) -> Option<([bool; 6], [f64; 6], [f64; 6])> {
         let cfg = &self.cfg;
         if self.seen < cfg.warmup_samples.max(1) {
+            // The weights settle during the warm-up: the variance follows its recent
+            // samples (the last quarter of the warm-up), not its start.
             self.seen += 1;
-            let n = self.seen as f64;
+            let n = self.seen.min((cfg.warmup_samples / 4).max(1)) as f64;
             for c in 0..6 {
                 self.var[c] += (e[c] * e[c] - self.var[c]) / n;
             }

@@ -8,6 +8,7 @@ pub mod eval;
 pub mod predict;
 pub mod ros2;
 pub mod sim;
+pub mod track;
 pub mod train;
 pub mod wrist;
 pub mod wrist_sim;
