@@ -368,7 +368,7 @@ pub struct EvalArgs {
 /// Which part of the demo runs (the LEAP model is trained once for all of them).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum DemoPart {
-    /// The single-HSA study, the wrist study and the tracing task.
+    /// The single-HSA study, the wrist study, the tracing task and online adaptation.
     All,
     /// The single-HSA study (cuts, repairs, sequences, baselines).
     Single,
@@ -376,6 +376,8 @@ pub enum DemoPart {
     Wrist,
     /// The tracing task with the wrist.
     Tracing,
+    /// Online adaptation: damage mid-stream, detection delay, false alarms, recovery.
+    Online,
 }
 
 #[derive(Debug, Args)]

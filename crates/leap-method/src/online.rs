@@ -41,13 +41,16 @@
 //! have not seen. Per component, `u_c^2 = e_c^2 / sigma_c^2`, where `sigma_c^2` is a
 //! slow exponential average of `e_c^2` (time constant `noise_time_constant_samples`,
 //! frozen while a change is building up). Page's one-sided CUSUM for a rise of the
-//! residual variance, `g_c = max(0, g_c + min(u_c^2, clip) - (1 + drift))`, raises an
-//! alarm when `g_c > threshold`: an intact actuator gives `E[u^2] = 1` and `g` stays
-//! near 0; a damage that multiplies the residual variance by r adds about
-//! `r - 1 - drift` per sample, so the alarm comes after `threshold / (r - 1 - drift)`
-//! samples. `clip` keeps one outlier from raising an alarm alone. On an alarm the event
-//! (time, the components whose `g` passed half the threshold, the variance ratio
-//! `mean u^2` since each of their `g` left zero) is recorded, every component's weight
+//! residual variance, pooled over the six components,
+//! `g = max(0, g + mean_c min(u_c^2, clip) - (1 + drift))`, raises an alarm when
+//! `g > threshold`: an intact actuator gives `E[u^2] = 1` and `g` stays near 0; a damage
+//! that multiplies the pooled residual variance by r adds about `r - 1 - drift` per
+//! sample, so the alarm comes after `threshold / (r - 1 - drift)` samples. `clip` keeps
+//! one outlier from raising an alarm alone. (Per-component statistics were tried first:
+//! on the twin, one component's motion-dependent misfit alone raised alarms several
+//! times a minute; see docs/online.md.) On an alarm the event (time, the components
+//! whose variance ratio since `g` left zero exceeds `1 + drift`, those ratios) is
+//! recorded, every component's weight
 //! covariance is multiplied by `alarm_inflation` (R and d scaled by its inverse square
 //! root: the weights stay, their confidence drops, so the new damage's samples move them
 //! at once), and the detector holds off for `holdoff_samples` while the weights
@@ -93,8 +96,8 @@ pub struct DetectorConfig {
 impl Default for DetectorConfig {
     fn default() -> Self {
         DetectorConfig {
-            drift: 1.0,
-            threshold: 150.0,
+            drift: 2.0,
+            threshold: 400.0,
             clip: 25.0,
             noise_time_constant_samples: 6000.0,
             warmup_samples: 500,
@@ -344,12 +347,12 @@ pub enum SampleStatus {
 pub struct DetectedEvent {
     /// Time of the alarm (the sample's own time stamp, s).
     pub t_s: f64,
-    /// Components whose CUSUM passed half the threshold.
+    /// Components whose variance ratio since the statistic left zero exceeds `1 + drift`.
     pub components: Vec<String>,
     /// Per component: mean normalised squared residual since its CUSUM left zero (the
     /// residual variance ratio against the normal before; 0 for components not named).
     pub variance_ratio: [f64; 6],
-    /// Per component: the CUSUM statistic at the alarm.
+    /// The pooled CUSUM statistic at the alarm (one value, repeated per component).
     pub statistic: [f64; 6],
 }
 
@@ -360,7 +363,7 @@ pub struct OnlineStep {
     pub prediction: Wrench,
     pub status: SampleStatus,
     pub alarm: Option<DetectedEvent>,
-    /// CUSUM statistic per component after the sample.
+    /// The pooled CUSUM statistic after the sample (one value, repeated per component).
     pub statistic: [f64; 6],
 }
 
@@ -422,33 +425,40 @@ impl ChangeDetector {
         }
         let alpha = 1.0 / cfg.noise_time_constant_samples;
         let h = cfg.threshold;
+        let mut u2 = [0.0; 6];
         for c in 0..6 {
             let var = self.var[c].max(1e-300);
-            let u2 = (e[c] * e[c] / var).min(cfg.clip);
-            let g = (self.g[c] + u2 - 1.0 - cfg.drift).max(0.0);
+            u2[c] = (e[c] * e[c] / var).min(cfg.clip);
+        }
+        // One statistic over the six components: a damage moves several at once, and
+        // pooling keeps one component's motion-dependent misfit from alarming alone.
+        let pooled = u2.iter().sum::<f64>() / 6.0;
+        let g = (self.g[0] + pooled - 1.0 - cfg.drift).max(0.0);
+        for c in 0..6 {
             if g == 0.0 {
                 self.run_sum[c] = 0.0;
                 self.run_len[c] = 0.0;
             } else {
-                self.run_sum[c] += u2;
+                self.run_sum[c] += u2[c];
                 self.run_len[c] += 1.0;
             }
-            self.g[c] = g;
             if g < 0.25 * h {
+                let var = self.var[c].max(1e-300);
                 self.var[c] += alpha * (e[c] * e[c]).min(cfg.clip * var) - alpha * self.var[c];
             }
         }
-        if self.g.iter().all(|&g| g <= h) {
+        self.g = [g; 6];
+        if g <= h {
             return None;
         }
-        let named: [bool; 6] = std::array::from_fn(|c| self.g[c] > 0.5 * h);
         let ratio: [f64; 6] = std::array::from_fn(|c| {
-            if named[c] && self.run_len[c] > 0.0 {
+            if self.run_len[c] > 0.0 {
                 self.run_sum[c] / self.run_len[c]
             } else {
                 0.0
             }
         });
+        let named: [bool; 6] = std::array::from_fn(|c| ratio[c] > 1.0 + cfg.drift);
         let stat = self.g;
         self.g = [0.0; 6];
         self.run_sum = [0.0; 6];
@@ -1090,6 +1100,7 @@ mod tests {
         let w1 = vec![[0.25; 6]; m];
         let mut w2 = w1.clone();
         w2[0][2] = 1.5;
+        w2[1][5] = -1.0;
         let mut ad = OnlineAdapter::new(&w1, [1.0; 6], OnlineConfig::default()).unwrap();
         let mut rng = ChaCha8Rng::seed_from_u64(5);
         let mut alarms = Vec::new();
@@ -1117,7 +1128,7 @@ mod tests {
         assert!(ad.faults() > 1400, "faults counted: {}", ad.faults());
         assert_eq!(alarms.len(), 1, "{alarms:?}");
         let a = &alarms[0];
-        assert!(a.t_s >= 80.0 && a.t_s < 81.0, "alarm at {}", a.t_s);
+        assert!(a.t_s >= 80.0 && a.t_s < 82.0, "alarm at {}", a.t_s);
         assert!(a.components.contains(&"fz".to_string()), "{a:?}");
         // The weights follow the change afterwards.
         assert!((ad.weights()[0][2] - 1.5).abs() < 0.05);

@@ -40,6 +40,10 @@ pub struct NodeConfig {
     /// Summed wrench of all actuators (published only with more than one).
     #[serde(default)]
     pub total: Option<TotalConfig>,
+    /// Online mode (see `crate::online`): weights tracked continuously from each
+    /// actuator's reference topic, damage events published.
+    #[serde(default)]
+    pub online: Option<crate::online::OnlineNodeConfig>,
     pub actuators: Vec<ActuatorConfig>,
 }
 
@@ -233,6 +237,9 @@ impl NodeConfig {
         if let Some(t) = &self.total {
             out.push(("total.topic".to_string(), t.topic.as_str()));
         }
+        if let Some(o) = &self.online {
+            out.push(("online.event_topic".to_string(), o.event_topic.as_str()));
+        }
         for (i, act) in self.actuators.iter().enumerate() {
             if let PoseSource::PoseStamped { topic } = &act.pose {
                 out.push((
@@ -265,6 +272,7 @@ impl NodeConfig {
             output_qos: OutputQos::default(),
             adaptation: AdaptationConfig::default(),
             total: None,
+            online: None,
             actuators: vec![ActuatorConfig {
                 name: "hsa".into(),
                 pose: PoseSource::Tf {
@@ -310,6 +318,9 @@ impl NodeConfig {
         };
         names::validate_node_name(&self.node_name).map_err(|e| bad(format!("node_name: {e}")))?;
         names::validate_namespace(&self.namespace).map_err(|e| bad(format!("namespace: {e}")))?;
+        if let Some(o) = &self.online {
+            o.validate().map_err(bad)?;
+        }
         for (key, topic) in self.topic_names() {
             self.resolve(topic)
                 .map_err(|e| bad(format!("{key}: {e}")))?;

@@ -100,6 +100,7 @@ pub mod msgs;
 pub mod names;
 pub mod netns;
 pub mod node;
+pub mod online;
 pub mod tf;
 pub mod window;
 

@@ -16,6 +16,7 @@ use crate::msgs::{
     TriggerResponse, WrenchStamped,
 };
 use crate::names;
+use crate::online::OnlineTracker;
 use crate::tf::{strip_frame, TfTree};
 use crate::window::WindowBuffer;
 use futures::channel::mpsc;
@@ -180,6 +181,8 @@ struct Actuator {
     last: Option<Wrench>,
     /// A failed tf lookup was logged (once per actuator).
     tf_warned: bool,
+    /// Online mode: continuous tracking against the reference topic.
+    online: Option<OnlineTracker>,
 }
 
 impl Actuator {
@@ -236,6 +239,7 @@ pub fn run_model_node(
                         servo_topics.len() - 1
                     }
                 });
+        let online = crate::online::tracker_for(&config, a, &model, &w)?;
         acts.push(Actuator {
             cfg: a.clone(),
             predictor: AdaptedPredictor::new(&model, &w)?,
@@ -243,6 +247,7 @@ pub fn run_model_node(
             servo: VecDeque::with_capacity(SERVO_HISTORY),
             last: None,
             tf_warned: false,
+            online,
         });
     }
     if model.extra_dim() == 1 {
@@ -366,6 +371,13 @@ pub fn run_model_node(
         Some(c) => {
             let t = topic!(c, type_names::STRING, &cmd_qos);
             Some(sub!(String, t, cmd_qos.clone()))
+        }
+        None => None,
+    };
+    let event_pub: Option<Publisher<String>> = match &config.online {
+        Some(o) => {
+            let t = topic!(&o.event_topic, type_names::STRING, &cmd_qos);
+            Some(publ!(String, t, cmd_qos.clone()))
         }
         None => None,
     };
@@ -505,6 +517,16 @@ pub fn run_model_node(
                 s.dropped_nonfinite += 1;
             }
         }
+        crate::online::on_pose(
+            &model,
+            &mut a.online,
+            &mut a.predictor,
+            &a.cfg.name,
+            stamp.as_secs_f64(),
+            &pose,
+            extra,
+            event_pub.as_ref(),
+        );
         if let AdaptState::Collecting(c) = state {
             if let Some(k) = c.targets.iter().position(|&t| t == i) {
                 c.buffers[k].push_pose(stamp.as_secs_f64(), pose, extra);
@@ -656,6 +678,16 @@ pub fn run_model_node(
                 }
                 Ev::Reference(i, m) => {
                     let w = m.wrench.to_array();
+                    let t_ref =
+                        m.header.stamp.as_nanos() + offset_ns(acts[i].cfg.reference_clock_offset_s);
+                    let name = acts[i].cfg.name.clone();
+                    crate::online::on_reference(
+                        &mut acts[i].online,
+                        &name,
+                        Time::from_nanos(t_ref).as_secs_f64(),
+                        &w,
+                        event_pub.as_ref(),
+                    );
                     if w.iter().any(|v| !v.is_finite()) {
                         s.dropped_nonfinite += 1;
                         continue;

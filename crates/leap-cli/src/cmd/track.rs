@@ -59,6 +59,8 @@ pub struct Replay {
     pub online: Vec<Wrench>,
     /// The starting weights, never adapted (batch once).
     pub fixed: Vec<Wrench>,
+    /// Standard deviation of the members' outputs per sample (where damage matters).
+    pub spread: Vec<Wrench>,
     pub status: Vec<SampleStatus>,
     pub events: Vec<DetectedEvent>,
     /// (time, weights `[column][component]`) every `weights_every` samples.
@@ -93,6 +95,7 @@ pub fn replay(
         t_s: t_s.to_vec(),
         online: Vec::with_capacity(n),
         fixed: Vec::with_capacity(n),
+        spread: Vec::with_capacity(n),
         status: Vec::with_capacity(n),
         events: Vec::new(),
         weights: Vec::new(),
@@ -105,6 +108,15 @@ pub fn replay(
         let row = &members[s * k * 6..(s + 1) * k * 6];
         let fixed: Wrench =
             std::array::from_fn(|c| (0..k).map(|i| w0[i][c] * row[i * 6 + c] as f64).sum());
+        let spread: Wrench = std::array::from_fn(|c| {
+            let mean = (0..k).map(|i| row[i * 6 + c] as f64).sum::<f64>() / k as f64;
+            ((0..k)
+                .map(|i| (row[i * 6 + c] as f64 - mean).powi(2))
+                .sum::<f64>()
+                / k as f64)
+                .sqrt()
+        });
+        out.spread.push(spread);
         let t = Instant::now();
         let step = ad
             .push(t_s[s], row, Some(&reference[s]))
@@ -530,6 +542,26 @@ const PRED: [&str; 6] = [
     "pred_tz_nm",
 ];
 
+/// The starting weights' prediction (batch once, never adapted).
+const FIXED: [&str; 6] = [
+    "start_fx_n",
+    "start_fy_n",
+    "start_fz_n",
+    "start_tx_nm",
+    "start_ty_nm",
+    "start_tz_nm",
+];
+
+/// Standard deviation of the ensemble members' outputs.
+const SPREAD: [&str; 6] = [
+    "spread_fx_n",
+    "spread_fy_n",
+    "spread_fz_n",
+    "spread_tx_nm",
+    "spread_ty_nm",
+    "spread_tz_nm",
+];
+
 fn status_str(s: &SampleStatus) -> &'static str {
     match s {
         SampleStatus::Tracking => "tracking",
@@ -544,6 +576,8 @@ fn write_predictions(path: &Path, segs: &[leap_data::Segment], r: &Replay) -> Re
         let mut header = vec!["t_s", "specimen", "damage"];
         header.extend(io::WRENCH_COLUMNS);
         header.extend(PRED);
+        header.extend(FIXED);
+        header.extend(SPREAD);
         header.push("status");
         w.write_record(&header)?;
         let mut s = 0;
@@ -556,6 +590,8 @@ fn write_predictions(path: &Path, segs: &[leap_data::Segment], r: &Replay) -> Re
                 ];
                 rec.extend(seg.wrenches[j].iter().map(|v| format!("{v:e}")));
                 rec.extend(r.online[s].iter().map(|v| format!("{v:e}")));
+                rec.extend(r.fixed[s].iter().map(|v| format!("{v:e}")));
+                rec.extend(r.spread[s].iter().map(|v| format!("{v:e}")));
                 rec.push(status_str(&r.status[s]).into());
                 w.write_record(&rec)?;
                 s += 1;

@@ -14,6 +14,7 @@
 //! fields differ between runs.
 
 mod diagnosis;
+pub mod online;
 mod plots;
 mod protocol;
 pub mod report;

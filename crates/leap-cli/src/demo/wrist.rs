@@ -584,6 +584,15 @@ pub fn run_parts(
                 .context("the tracing task")?,
         ));
     }
+    if matches!(args.part, DemoPart::All | DemoPart::Online) {
+        let s = super::online::OnlineSettings::new(args.seed, args.quick);
+        std::fs::create_dir_all(&args.out)
+            .with_context(|| format!("creating the report folder {}", args.out.display()))?;
+        let v = super::online::run_online(model, &s, &args.out, progress)
+            .context("the online adaptation study")?;
+        super::online::print_summary(&v);
+        out.push(("online".to_string(), v));
+    }
     Ok(out)
 }
 
