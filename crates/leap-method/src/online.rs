@@ -167,11 +167,15 @@ impl OnlineConfig {
             ));
         }
         let d = &self.detector;
-        if !(d.drift.is_finite() && d.drift >= 0.0)
-            || !(d.threshold.is_finite() && d.threshold > 0.0)
-            || !(d.clip.is_finite() && d.clip > 1.0 + d.drift)
-            || !(d.noise_time_constant_samples.is_finite() && d.noise_time_constant_samples >= 1.0)
-        {
+        let ok = d.drift.is_finite()
+            && d.drift >= 0.0
+            && d.threshold.is_finite()
+            && d.threshold > 0.0
+            && d.clip.is_finite()
+            && d.clip > 1.0 + d.drift
+            && d.noise_time_constant_samples.is_finite()
+            && d.noise_time_constant_samples >= 1.0;
+        if !ok {
             return bad(format!(
                 "detector: drift >= 0, threshold > 0, clip > 1 + drift and a noise time \
                  constant >= 1 sample are required, got {d:?}"

@@ -145,7 +145,7 @@ weights_out = "{}"
     let intact = vec![false; 4];
     let damaged = vec![true, false, true, false];
     let mut next = 0usize;
-    let mut send = |next: &mut usize, wrench: [f64; 6]| {
+    let send = |next: &mut usize, wrench: [f64; 6]| {
         let st = stamp_of(*next);
         pub_tf.publish(tf(st, &poses[*next])).unwrap();
         pub_ft
@@ -224,5 +224,8 @@ weights_out = "{}"
         t >= t_damage - 1e-6 && t < t_damage + 5.0,
         "event at {t} s, damage at {t_damage} s"
     );
-    assert!(!event["components"].as_array().unwrap().is_empty(), "{event}");
+    assert!(
+        !event["components"].as_array().unwrap().is_empty(),
+        "{event}"
+    );
 }
