@@ -297,6 +297,79 @@ fn record_train_adapt_predict_eval_on_recorded_files() {
     let wr = std::fs::read_to_string(p.join("wr.csv")).unwrap();
     assert_eq!(wr.lines().count(), 51);
     assert!(wr.lines().nth(1).unwrap().ends_with("VC C3"), "{wr}");
+
+    // Damage events during a recording, then the online replay of it.
+    let err = fails(
+        &[
+            "sim",
+            "record",
+            "--seconds",
+            "8",
+            "--events",
+            "3s: cut B A1",
+            "--out",
+            "bad.csv",
+        ],
+        p,
+    );
+    assert!(
+        err.contains("event 1") && err.contains("burn coordinate"),
+        "{err}"
+    );
+    assert!(!p.join("bad.csv").exists() && !p.join("bad.csv.events.json").exists());
+    ok(
+        &[
+            "sim",
+            "record",
+            "--specimen-seed",
+            "9",
+            "--seconds",
+            "8",
+            "--seed",
+            "13",
+            "--events",
+            "4s: cut VC C3",
+            "--out",
+            "ev.csv",
+        ],
+        p,
+    );
+    let ev = json(&p.join("ev.csv.events.json"));
+    assert_eq!(ev["events"][0]["coordinate"], "VC C3");
+    let s = ok(
+        &[
+            "track",
+            "--model",
+            "model",
+            "--weights",
+            "w.json",
+            "--data",
+            "ev.csv",
+            "--out",
+            "track",
+        ],
+        p,
+    );
+    assert!(s.contains("tracked 800 samples"), "{s}");
+    for f in [
+        "predictions.csv",
+        "weights.csv",
+        "events.csv",
+        "events.json",
+        "track.json",
+        "error_over_time.png",
+    ] {
+        assert!(p.join("track").join(f).exists(), "track/{f} missing");
+    }
+    let tr = json(&p.join("track/track.json"));
+    assert_eq!(tr["samples"], 800);
+    assert_eq!(tr["true_events"][0]["coordinate"], "VC C3");
+    let pred = std::fs::read_to_string(p.join("track/predictions.csv")).unwrap();
+    assert_eq!(pred.lines().count(), 801);
+    assert!(
+        pred.lines().nth(401).unwrap().contains("VC C3"),
+        "the damage column switches at 4 s"
+    );
 }
 
 #[test]
@@ -412,6 +485,8 @@ fn strip_timings(v: &mut Value) {
                 "samples_per_s",
                 "wall_s",
                 "threads",
+                "update_us",
+                "batch_solve_from_cache_ms",
             ] {
                 m.remove(k);
             }
@@ -440,6 +515,15 @@ fn demo_quick_writes_the_report_and_plots_and_is_deterministic() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
 
     let a = json(&p.join("a/report.json"));
+    for k in [
+        "detection_delay_s",
+        "false_alarms_per_hour",
+        "recovery_s",
+        "update_us",
+    ] {
+        assert!(a["online"].get(k).is_some(), "online.{k} missing");
+    }
+    assert!(p.join("a/online_error_over_time.png").exists());
     let sh = &a["single_hsa"];
     for k in [
         "mean_mse_reduction",

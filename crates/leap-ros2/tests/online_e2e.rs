@@ -211,7 +211,9 @@ weights_out = "{}"
             "no damage event within 20 s of the damage; node log:\n{}",
             log()
         );
-        let w = problem.wrench(&damaged, &poses[next]);
+        // The synthetic problem's own damages change the wrench less than the tiny
+        // model's misfit; this damaged actuator also pushes back three times as hard.
+        let w = problem.wrench(&damaged, &poses[next]).map(|v| 3.0 * v);
         send(&mut next, w);
         if let Some(e) = events().into_iter().next() {
             break e;
