@@ -31,6 +31,9 @@ pub enum Command {
     Diagnose(DiagnoseArgs),
     /// Mean squared error of an adapted ensemble on a recording, per wrench component.
     Eval(EvalArgs),
+    /// Replay a recording through online adaptation: weights tracked sample by sample,
+    /// damage events detected, sensor faults held; CSV + JSON + a PNG of the error.
+    Track(crate::cmd::track::TrackArgs),
     /// The paper's studies on the embedded simulator: single HSAs, the 6-DoF wrist, tracing.
     Demo(DemoArgs),
     /// Turn a ROS 2 bag (MCAP) into a dataset file: decode, time-align, resample.
@@ -209,6 +212,11 @@ pub struct RecordArgs {
     /// Output format (default: from the extension of --out).
     #[arg(long, value_enum)]
     pub format: Option<FormatArg>,
+    /// Damage events during the recording, e.g. "30s: cut VC A1; 75s: burn B C2; 140s:
+    /// repair VC A1", or a TOML file ([[event]] t_s, action, coordinate). The list is
+    /// written beside the output as <out>.events.json.
+    #[arg(long)]
+    pub events: Option<String>,
 }
 
 #[derive(Debug, Args)]
@@ -361,7 +369,7 @@ pub struct EvalArgs {
 /// Which part of the demo runs (the LEAP model is trained once for all of them).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum DemoPart {
-    /// The single-HSA study, the wrist study and the tracing task.
+    /// The single-HSA study, the wrist study, the tracing task and online adaptation.
     All,
     /// The single-HSA study (cuts, repairs, sequences, baselines).
     Single,
@@ -369,6 +377,8 @@ pub enum DemoPart {
     Wrist,
     /// The tracing task with the wrist.
     Tracing,
+    /// Online adaptation: damage mid-stream, detection delay, false alarms, recovery.
+    Online,
 }
 
 #[derive(Debug, Args)]

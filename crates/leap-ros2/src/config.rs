@@ -41,6 +41,10 @@ pub struct NodeConfig {
     /// Summed wrench of all actuators (published only with more than one).
     #[serde(default)]
     pub total: Option<TotalConfig>,
+    /// Online mode (see `crate::online`): weights tracked continuously from each
+    /// actuator's reference topic, damage events published.
+    #[serde(default)]
+    pub online: Option<crate::online::OnlineNodeConfig>,
     /// Independent HSAs, each with its own pose, output and weights. Empty in wrist mode.
     #[serde(default)]
     pub actuators: Vec<ActuatorConfig>,
@@ -369,6 +373,9 @@ impl NodeConfig {
         if let Some(t) = &self.total {
             add("total.topic".into(), &t.topic);
         }
+        if let Some(o) = &self.online {
+            add("online.event_topic".into(), &o.event_topic);
+        }
         for (i, act) in self.actuators.iter().enumerate() {
             if let PoseSource::PoseStamped { topic } = &act.pose {
                 add(format!("actuators[{i}].pose.pose_stamped.topic"), topic);
@@ -412,6 +419,7 @@ impl NodeConfig {
             adaptation: AdaptationConfig::default(),
             total: None,
             wrist: None,
+            online: None,
             actuators: vec![ActuatorConfig {
                 name: "hsa".into(),
                 pose: PoseSource::Tf {
@@ -472,6 +480,9 @@ impl NodeConfig {
             }
             (Some(w), true) => validate_wrist(w, &bad)?,
             (None, false) => {}
+        }
+        if let Some(o) = &self.online {
+            o.validate().map_err(bad)?;
         }
         for (key, topic) in self.topic_names() {
             self.resolve(&topic)
