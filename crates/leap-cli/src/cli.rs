@@ -391,6 +391,11 @@ pub struct DemoArgs {
     /// Training epochs (default: chosen with the scale).
     #[arg(long)]
     pub epochs: Option<usize>,
+    /// Wrist study: also measure why the error matrix looks as it does (twin separation of
+    /// the configurations, sensor-noise floors, fits with the true poses; about as long
+    /// again as the wrist study; see docs/wrist-leap.md).
+    #[arg(long)]
+    pub wrist_diagnostics: bool,
 }
 
 /// `--scale 0.05` or `--scale paper` (= 1.0).

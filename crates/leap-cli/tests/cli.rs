@@ -530,6 +530,10 @@ fn demo_quick_writes_the_report_and_plots_and_is_deterministic() {
     assert!(p.join("a/improvement_grid_vertical_cuts.png").exists());
     assert!(p.join("a/error_over_time_01.png").exists());
 
+    assert!(
+        a["wrist"]["diagnostics"].is_string(),
+        "wrist diagnostics only with --wrist-diagnostics"
+    );
     let mut a = a;
     let mut b = json(&p.join("b/report.json"));
     strip_timings(&mut a);
@@ -681,4 +685,66 @@ fn export_then_import_round_trips_a_recording_through_a_bag() {
     );
     assert!(err.contains("missing.mcap"), "{err}");
     assert!(!p.join("x.csv").exists());
+}
+
+/// `leap demo wrist --quick --wrist-diagnostics`: the diagnostics section is written, its
+/// invariants hold (a twin does not differ from itself; the camera noise only adds error).
+/// Without the flag it is not computed (checked in the quick-demo test).
+#[test]
+fn demo_wrist_diagnostics_section() {
+    let d = tempfile::tempdir().unwrap();
+    let p = d.path();
+    ok(
+        &[
+            "demo",
+            "wrist",
+            "--quick",
+            "--wrist-diagnostics",
+            "--out",
+            "d",
+        ],
+        p,
+    );
+    let r = json(&p.join("d/report.json"));
+    let g = &r["wrist"]["diagnostics"];
+    let n = r["wrist"]["configurations"].as_array().unwrap().len();
+    let sep = g["twin_separation"].as_array().unwrap();
+    assert_eq!(sep.len(), n);
+    for (i, row) in sep.iter().enumerate() {
+        let row = row.as_array().unwrap();
+        assert_eq!(row[i].as_f64(), Some(0.0), "a twin against itself");
+        assert!(row.iter().all(|v| v.as_f64().is_some_and(|x| x >= 0.0)));
+    }
+    let at = |k: &str| -> Vec<f64> {
+        g[k].as_array()
+            .unwrap_or_else(|| panic!("{k} missing: {g}"))
+            .iter()
+            .map(|v| v.as_f64().unwrap())
+            .collect()
+    };
+    for (t, m) in at("twin_at_true_pose")
+        .iter()
+        .zip(at("twin_at_measured_pose"))
+    {
+        assert!(
+            t.is_finite() && *t < m,
+            "true-pose {t} vs measured-pose {m}"
+        );
+    }
+    for k in [
+        "window_in_sample",
+        "adapt_recording_held_out",
+        "test_in_sample",
+        "plain_least_squares_diagonal",
+        "inputs_outside_training_3sigma",
+        "hsa_force_mean_n",
+        "total_force_std_n",
+    ] {
+        let v = at(k);
+        assert_eq!(v.len(), n, "{k}");
+        assert!(v.iter().all(|x| x.is_finite() && *x >= 0.0), "{k}: {v:?}");
+    }
+    let tp = &g["with_true_poses"];
+    assert_eq!(tp["error_matrix"].as_array().unwrap().len(), n);
+    assert!(tp["mean_error_reduction"].as_f64().unwrap().is_finite());
 }

@@ -162,6 +162,33 @@ fn wrist_adapt_eval_predict_from_ft_and_payload_references() {
     assert_eq!(pred.lines().next(), orig.lines().next(), "same header");
     assert_ne!(pred.lines().nth(5), orig.lines().nth(5), "wrench replaced");
 
+    // The ROS 2 node's wrist mode loads exactly the file `leap wrist adapt` wrote and, one
+    // sample at a time, predicts what `leap wrist predict` wrote for the same rows.
+    let model = std::sync::Arc::new(leap_method::LeapModel::load(&p.join("model")).unwrap());
+    let weights = leap_method::multi::MultiEnsembleWeights::load(&p.join("w.json")).unwrap();
+    let node = leap_ros2::wrist::WristPredictor::new(
+        leap_mechanism::Mechanism::paper_wrist(),
+        model,
+        weights,
+    )
+    .unwrap();
+    let input = leap_data::wrist::read_wrist_csv(&p.join("test.csv")).unwrap();
+    let written = leap_data::wrist::read_wrist_csv(&p.join("pred.csv")).unwrap();
+    for k in [0, 57, 199] {
+        let (total, shares) = node
+            .predict(&input[0].t_base_platform[k], &input[0].servo_rad[k])
+            .unwrap();
+        let cli = written[0].base_wrench[k];
+        for c in 0..6 {
+            assert!(
+                (total[c] - cli[c]).abs() <= 1e-5 * (1.0 + cli[c].abs()),
+                "row {k}, component {c}: node {total:?} vs leap wrist predict {cli:?}"
+            );
+            let sum: f64 = shares.iter().map(|s| s[c]).sum();
+            assert!((sum - total[c]).abs() <= 1e-9 * (1.0 + total[c].abs()));
+        }
+    }
+
     // Payload reference: two orientations over the window's time span.
     let payload = |mass: &str, g2: &str| {
         format!(

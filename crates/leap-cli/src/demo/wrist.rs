@@ -68,6 +68,8 @@ pub struct WristStudySettings {
     pub payload_tilt_max_rad: f64,
     /// Configuration (index) of the payload adaptation.
     pub payload_configuration: usize,
+    /// Also compute the `diagnostics` section (`leap demo --wrist-diagnostics`).
+    pub diagnostics: bool,
 }
 
 impl WristStudySettings {
@@ -88,6 +90,7 @@ impl WristStudySettings {
             payload_com_in_platform_m: [0.0, 0.0, 0.03],
             payload_tilt_max_rad: 1.2,
             payload_configuration: 2,
+            diagnostics: false,
         }
     }
 }
@@ -414,35 +417,31 @@ pub fn run_wrist_study(
     let eval_s = t.elapsed().as_secs_f64();
     let diag_force = mean(&(0..n_cfg).map(|i| force[i][i]).collect::<Vec<_>>());
     let diag_torque = mean(&(0..n_cfg).map(|i| torque[i][i]).collect::<Vec<_>>());
-    let reduction = |mat: &Vec<Vec<f64>>| -> Vec<f64> {
-        (0..n_cfg)
-            .map(|j| {
-                let off = mean(
-                    &(0..n_cfg)
-                        .filter(|&i| i != j)
-                        .map(|i| mat[i][j])
-                        .collect::<Vec<_>>(),
-                );
-                1.0 - mat[j][j] / off
-            })
-            .collect()
-    };
+    let reduction = error_reduction;
     let red_nmse = reduction(&nmse);
     let red_force = reduction(&force);
     let red_torque = reduction(&torque);
 
     // 3b. Why the matrix has (or lacks) a diagonal: see `diagnostics`.
     let t = Instant::now();
-    let diagnostics = diagnostics(
-        model,
-        &m,
-        &specs,
-        &recs,
-        &windows,
-        &adaptations,
-        &test_members,
-    )
-    .context("wrist study diagnostics")?;
+    let diagnostics = if s.diagnostics {
+        progress.start_phase("wrist diagnostics", 1);
+        let d = diagnostics(
+            model,
+            &m,
+            &specs,
+            &recs,
+            &windows,
+            &adaptations,
+            &test_members,
+        )
+        .context("wrist study diagnostics")?;
+        progress.advance(1);
+        progress.finish_phase();
+        d
+    } else {
+        json!("not computed: run `leap demo wrist --wrist-diagnostics`")
+    };
     let diagnostics_s = t.elapsed().as_secs_f64();
 
     // 4. Payload adaptation on one configuration.
@@ -577,6 +576,22 @@ pub fn run_wrist_study(
     }))
 }
 
+/// Per evaluation configuration j: `1 - E[j][j] / mean_{i != j} E[i][j]`.
+fn error_reduction(mat: &[Vec<f64>]) -> Vec<f64> {
+    let n = mat.len();
+    (0..n)
+        .map(|j| {
+            let off = mean(
+                &(0..n)
+                    .filter(|&i| i != j)
+                    .map(|i| mat[i][j])
+                    .collect::<Vec<_>>(),
+            );
+            1.0 - mat[j][j] / off
+        })
+        .collect()
+}
+
 /// Per-component normalised MSE: `MSE_c / Var_c` of the truth.
 fn nmse_components(pred: &[Wrench], truth: &[Wrench]) -> [f64; 6] {
     let mse = leap_method::mse_per_component(pred, truth);
@@ -617,6 +632,9 @@ const TWIN_STRIDE: usize = 5;
 /// - `twin_separation[i][j]`: configuration i's twin against configuration j's at the
 ///   true poses of j's test recording: how much the damages change the base wrench at
 ///   the same pose.
+/// - `hsa_force_mean_n`: mean magnitude of one HSA's force on the base (twin, true
+///   poses); `total_force_std_n`: the spread (root of the summed variances of fx, fy, fz)
+///   of the measured total: what LEAP must resolve out of six such terms.
 /// - `window_in_sample`, `adapt_recording_held_out`: the diagonal weights on their own
 ///   6000-sample window and on the adaptation recording's samples outside it.
 /// - `test_in_sample`: weights fitted on the test recording itself and evaluated on it
@@ -624,6 +642,13 @@ const TWIN_STRIDE: usize = 5;
 /// - `plain_least_squares_diagonal`: the diagonal with the paper's plain least squares
 ///   (no blocked cross-validation) on the same windows.
 /// - `diagonal_per_component`: the diagonal's normalised MSE per component fx..tz.
+/// - `inputs_outside_training_3sigma`: per test recording, the fraction of HSA input
+///   poses with a pose feature more than 3 training standard deviations from the
+///   training mean; `inputs_feature_z_*_undamaged`: each feature's mean and spread in
+///   training standard deviations (configuration 0's test recording, all six HSAs).
+/// - `with_true_poses`: the study repeated with the recordings' true platform poses and
+///   servo angles as LEAP's inputs (same windows, same measured F/T): the matrix and
+///   its figures if pose sensing were exact. A counterfactual, not a result.
 #[allow(clippy::too_many_arguments)]
 fn diagnostics(
     model: &LeapModel,
@@ -642,6 +667,8 @@ fn diagnostics(
     let mut at_true = Vec::new();
     let mut at_measured = Vec::new();
     let mut camera_only = Vec::new();
+    let mut hsa_force = Vec::new();
+    let mut total_std = Vec::new();
     let mut servo_only = Vec::new();
     let mut separation = vec![vec![0.0; n_cfg]; n_cfg];
     for j in 0..n_cfg {
@@ -674,6 +701,31 @@ fn diagnostics(
                 })
                 .collect()
         };
+        // Each HSA's own force on the base against the total's variation: the near
+        // kinematically constrained wrist carries large internal forces that cancel.
+        let mut own = 0.0;
+        for &k in &idx {
+            let t = &r.t_base_platform_true[k];
+            for h in 0..m.actuator_count() {
+                let mount = m.t_base_mount(h);
+                let top = mount.inverse() * m.t_base_top_mount(h, t);
+                let w = twins[j]
+                    .hsa(h)
+                    .wrench_quasi_static(&top, r.servo_true_rad[k][h]);
+                own += Vector3::new(w[0], w[1], w[2]).norm();
+            }
+        }
+        hsa_force.push(own / (idx.len() * m.actuator_count()).max(1) as f64);
+        let nn = scale.len().max(1) as f64;
+        total_std.push(
+            (0..3)
+                .map(|c| {
+                    let mu = scale.iter().map(|w| w[c]).sum::<f64>() / nn;
+                    scale.iter().map(|w| (w[c] - mu).powi(2)).sum::<f64>() / nn
+                })
+                .sum::<f64>()
+                .sqrt(),
+        );
         at_true.push(nmse_scaled(&per_twin[j], &scale, &scale));
         at_measured.push(nmse_scaled(&twin_at(true, true), &scale, &scale));
         camera_only.push(nmse_scaled(&twin_at(true, false), &scale, &scale));
@@ -730,13 +782,95 @@ fn diagnostics(
         let a = adapt_on(model, &tin, truth)?;
         test_self.push(errors(tm, truth, &a.weights)?[2]);
     }
+    // The whole study again with the true platform poses and servo angles (same windows,
+    // same measured F/T references): what the matrix would be with exact pose sensing.
+    let true_inputs =
+        |r: &WristRecording| WristInputs::derive(m, &r.t_base_platform_true, &r.servo_true_rad);
+    let mut true_weights = Vec::new();
+    for i in 0..n_cfg {
+        let r = &recs[2 * i];
+        let win = true_inputs(r).select(&windows[i]);
+        let target: Vec<Wrench> = windows[i]
+            .iter()
+            .map(|&k| r.base_wrench_measured[k])
+            .collect();
+        true_weights.push(adapt_on(model, &win, &target)?.weights);
+    }
+    let mut tp = [
+        vec![vec![0.0; n_cfg]; n_cfg],
+        vec![vec![0.0; n_cfg]; n_cfg],
+        vec![vec![0.0; n_cfg]; n_cfg],
+    ];
+    for j in 0..n_cfg {
+        let r = &recs[2 * j + 1];
+        let members = carried_member_outputs(model, &true_inputs(r).actuators())?;
+        for i in 0..n_cfg {
+            let e = errors(&members, &r.base_wrench_measured, &true_weights[i])?;
+            for (q, mat) in tp.iter_mut().enumerate() {
+                mat[i][j] = e[q];
+            }
+        }
+    }
+    let [tf, tt, tn] = tp;
+    let diag = |mat: &Vec<Vec<f64>>| mean(&(0..n_cfg).map(|i| mat[i][i]).collect::<Vec<_>>());
+    let with_true_poses = json!({
+        "error_matrix": tn,
+        "mean_error_reduction": mean(&error_reduction(&tn)),
+        "error_reduction_per_configuration": error_reduction(&tn),
+        "mean_force_error_reduction": mean(&error_reduction(&tf)),
+        "mean_torque_error_reduction": mean(&error_reduction(&tt)),
+        "mean_force_error_n": diag(&tf),
+        "mean_torque_error_nm": diag(&tt),
+    });
+    // Where the wrist's HSA inputs lie relative to the single-HSA training data (the
+    // model's input normalisation is the training set's mean and standard deviation).
+    let norm = model.input_normalisation();
+    let nf = leap_method::POSE_FEATURES;
+    let mut outside = Vec::new();
+    let mut z_sum = vec![0.0f64; nf];
+    let mut z_sq = vec![0.0f64; nf];
+    let mut z_n = 0usize;
+    for (j, r) in recs.iter().skip(1).step_by(2).enumerate() {
+        let (inputs, _) = measured(m, r);
+        let mut out = 0usize;
+        let mut total = 0usize;
+        for act in &inputs.poses {
+            for p in act {
+                let f = leap_method::pose_features(p);
+                let z: Vec<f64> = (0..nf)
+                    .map(|q| (f[q] - norm.mean[q] as f64) / norm.std[q] as f64)
+                    .collect();
+                out += usize::from(z.iter().any(|v| v.abs() > 3.0));
+                total += 1;
+                if j == 0 {
+                    for q in 0..nf {
+                        z_sum[q] += z[q];
+                        z_sq[q] += z[q] * z[q];
+                    }
+                    z_n += 1;
+                }
+            }
+        }
+        outside.push(out as f64 / total.max(1) as f64);
+    }
+    let zn = z_n.max(1) as f64;
+    let z_mean: Vec<f64> = z_sum.iter().map(|v| v / zn).collect();
+    let z_std: Vec<f64> = (0..nf)
+        .map(|q| (z_sq[q] / zn - z_mean[q] * z_mean[q]).max(0.0).sqrt())
+        .collect();
     Ok(json!({
+        "with_true_poses": with_true_poses,
+        "inputs_outside_training_3sigma": outside,
+        "inputs_feature_z_mean_undamaged": z_mean,
+        "inputs_feature_z_std_undamaged": z_std,
         "definition": "normalised MSE (mean over fx..tz of MSE / variance of the measured F/T of the recording evaluated), as error_matrix; see the doc comment of demo::wrist::diagnostics and docs/wrist-leap.md",
         "twin_at_true_pose": at_true,
         "twin_at_measured_pose": at_measured,
         "twin_at_measured_pose_true_servo": camera_only,
         "twin_at_true_pose_measured_servo": servo_only,
         "twin_separation": separation,
+        "hsa_force_mean_n": hsa_force,
+        "total_force_std_n": total_std,
         "twin_stride": TWIN_STRIDE,
         "window_in_sample": in_window,
         "adapt_recording_held_out": held_out,
@@ -756,7 +890,8 @@ pub fn run_parts(
     use crate::cli::DemoPart;
     let mut out = Vec::new();
     if matches!(args.part, DemoPart::All | DemoPart::Wrist) {
-        let s = WristStudySettings::new(args.seed, args.quick);
+        let mut s = WristStudySettings::new(args.seed, args.quick);
+        s.diagnostics = args.wrist_diagnostics;
         out.push((
             "wrist".to_string(),
             run_wrist_study(model, &s, &args.out, progress).context("the wrist study")?,
