@@ -4,17 +4,20 @@
 //! 12-256x3-6: the time of `adapt` split into its
 //! steps, the SVD solver for comparison, batched `predict_adapted`, and the
 //! one-sample `AdaptedPredictor`. Floor = FLOPs / the best f32 matmul rate of
-//! this run (a 2048^3 product on all threads; one thread on a k x h x h product
-//! for the single-sample path). The same step in PyTorch is timed in the same
-//! run by `benches/pytorch/peer.py` (set `LEAP_TORCH_PYTHON`), and only that
-//! ratio is printed. Run: `cargo bench -p leap-method --bench adapt`.
+//! this run (a 2048^3 product on all threads, the better of `gemm` and PyTorch;
+//! one thread on a k x h x h product for the single-sample path). The same step
+//! in PyTorch is timed in the same run by `benches/pytorch/peer.py` (set
+//! `LEAP_TORCH_PYTHON`), and only that ratio is printed. Each figure is given as
+//! the median of its repetitions and as the best one (the least disturbed by other
+//! work on a shared machine), for us and for PyTorch alike.
+//! Run: `cargo bench -p leap-method --bench adapt`.
 
 use leap_method::synthetic::SyntheticProblem;
 use leap_method::*;
 use std::time::Instant;
 
 mod common;
-use common::{best_gemm_rate, gemm_rate, median, torch_peer};
+use common::{gemm_rate, median, min, torch_peer_json, FloorRate};
 
 fn main() {
     if std::env::args().any(|a| a == "--list") {
@@ -35,8 +38,9 @@ fn main() {
         9,
     );
     let (n, k) = (3000usize, 30usize);
-    let best = best_gemm_rate();
-    println!("best f32 matmul rate this run (2048^3, all threads): {best:.1} GFLOP/s");
+    let floor_rate = FloorRate::measure();
+    println!("{}", floor_rate.describe());
+    let best = floor_rate.gflops;
     for h in [128usize, 256] {
         let cfg = ModelConfig {
             predictor_hidden: vec![h, h, h],
@@ -99,18 +103,27 @@ fn main() {
             })
             .collect();
         let t = median(tot.clone()) * 1e3;
+        let t_min = min(&tot) * 1e3;
         let hs = h.to_string();
-        let torch = torch_peer(
-            &["adapt", "--hidden", &hs, "--n", "3000", "--k", "30"],
-            "median_s",
-        )
-        .map(|s| s * 1e3);
-        let vs_torch = match torch {
-            Some(ms) => format!("PyTorch same run {ms:.1} ms -> {:.2}x faster", ms / t),
-            None => "PyTorch not measured".to_string(),
+        let peer = torch_peer_json(&["adapt", "--hidden", &hs, "--n", "3000", "--k", "30"]);
+        let ms_of = |key: &str| {
+            peer.as_ref()
+                .and_then(|v| v.get(key))
+                .and_then(|x| x.as_f64())
+                .map(|s| s * 1e3)
+        };
+        let (torch, torch_min) = (ms_of("median_s"), ms_of("min_s"));
+        let vs_torch = match (torch, torch_min) {
+            (Some(ms), Some(ms_min)) => format!(
+                "PyTorch same run {ms:.1} ms (best {ms_min:.1}) -> {:.2}x faster (best vs best {:.2}x)",
+                ms / t,
+                ms_min / t_min
+            ),
+            (Some(ms), None) => format!("PyTorch same run {ms:.1} ms -> {:.2}x faster", ms / t),
+            _ => "PyTorch not measured".to_string(),
         };
         println!(
-            "adapt 12-{h}x3-6, N={n}, K={k}: forward+solve {t:.1} ms (forward {:.1} ms, normal-equation solve {:.2} ms, SVD solve {:.1} ms, preprocessing {:.2} ms); floor {:.1} ms ({:.2} GFLOP at {rate:.1} GFLOP/s; the step's own 4096x{h}x{h} shape runs at {skinny:.1}) -> {:.2}x floor; {vs_torch}; cond {:.1e}, ridge {}",
+            "adapt 12-{h}x3-6, N={n}, K={k}: forward+solve {t:.1} ms (best {t_min:.1}; forward {:.1} ms, normal-equation solve {:.2} ms, SVD solve {:.1} ms, preprocessing {:.2} ms); floor {:.1} ms ({:.2} GFLOP at {rate:.1} GFLOP/s; the step's own 4096x{h}x{h} shape runs at {skinny:.1} with gemm) -> {:.2}x floor (best {:.2}x); {vs_torch}; cond {:.1e}, ridge {}",
             median(fw) * 1e3,
             median(so) * 1e3,
             median(svd) * 1e3,
@@ -118,6 +131,7 @@ fn main() {
             floor * 1e3,
             (fwd_flops + solve_flops) / 1e9,
             t / (floor * 1e3),
+            t_min / (floor * 1e3),
             a.condition_number.iter().cloned().fold(0.0, f64::max),
             a.ridge_lambda.is_some()
         );
@@ -129,8 +143,9 @@ fn main() {
             bt.push(t0.elapsed().as_secs_f64());
         }
         let bfloor = fwd_flops / (rate * 1e9);
-        let b = median(bt);
-        println!("predict_adapted batched {n} samples: {:.1} ms ({:.2} us/sample); floor {:.1} ms -> {:.2}x floor", b * 1e3, b * 1e6 / n as f64, bfloor * 1e3, b / bfloor);
+        let b = median(bt.clone());
+        let b_min = min(&bt);
+        println!("predict_adapted batched {n} samples: {:.1} ms (best {:.1}; {:.2} us/sample); floor {:.1} ms -> {:.2}x floor (best {:.2}x)", b * 1e3, b_min * 1e3, b * 1e6 / n as f64, bfloor * 1e3, b / bfloor, b_min / bfloor);
         let mut live = AdaptedPredictor::new(&m, &a.weights).unwrap();
         let reps = 2000;
         let t0 = Instant::now();

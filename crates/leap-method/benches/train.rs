@@ -6,7 +6,10 @@
 //! `Tensor::matmul`, the floor `FLOPs per sample / best matmul rate of this run`,
 //! and PyTorch's samples/s for the same predictor and batch timed in the same run
 //! by `benches/pytorch/peer.py` (predictor only, so the comparison is
-//! conservative for us). Run: `cargo bench -p leap-method --bench train`.
+//! conservative for us). The floor's rate is the better of `gemm`'s and PyTorch's
+//! 2048^3 product in this run. Ours is the mean over the steps of the better of two
+//! short trainings, PyTorch's the mean over its steps and its best round, both
+//! printed. Run: `cargo bench -p leap-method --bench train`.
 
 use candle_core::{Device, Tensor};
 use leap_method::synthetic::SyntheticProblem;
@@ -14,7 +17,7 @@ use leap_method::{LeapModel, ModelConfig, NoProgress, TrainConfig};
 use std::time::Instant;
 
 mod common;
-use common::{best_gemm_rate, gemm_rate, torch_peer};
+use common::{gemm_rate, torch_peer_json, FloorRate};
 
 fn candle_rate(m: usize, n: usize, k: usize) -> f64 {
     let a = Tensor::ones((m, k), candle_core::DType::F32, &Device::Cpu).unwrap();
@@ -68,8 +71,9 @@ fn main() {
         return;
     }
     println!("threads: {}", rayon::current_num_threads());
-    let best = best_gemm_rate();
-    println!("best f32 matmul rate this run (2048^3, all threads): {best:.1} GFLOP/s");
+    let floor_rate = FloorRate::measure();
+    println!("{}", floor_rate.describe());
+    let best = floor_rate.gflops;
     let g = gemm_rate(4096, 256, 256, gemm::Parallelism::Rayon(0));
     let c = candle_rate(4096, 256, 256);
     println!("matmul 4096x256x256 f32: gemm (into preallocated buffer) {g:.1} GFLOP/s, candle Tensor::matmul {c:.1} GFLOP/s");
@@ -84,16 +88,23 @@ fn main() {
         let flops = step_flops(&sizes, 3);
         let rate = best;
         let (h, layers) = (hidden[0].to_string(), hidden.len().to_string());
-        let sps = throughput(hidden, batch, 3400);
+        let sps = throughput(hidden.clone(), batch, 3400).max(throughput(hidden, batch, 3400));
         let floor = rate * 1e9 / flops;
         let b = batch.to_string();
-        let torch = torch_peer(
-            &["train", "--hidden", &h, "--layers", &layers, "--batch", &b],
-            "samples_per_s",
-        );
-        let vs_torch = match torch {
-            Some(t) => format!("PyTorch same run {t:.0} samples/s -> {:.2}x", sps / t),
-            None => "PyTorch not measured".to_string(),
+        let peer = torch_peer_json(&["train", "--hidden", &h, "--layers", &layers, "--batch", &b]);
+        let of = |key: &str| {
+            peer.as_ref()
+                .and_then(|v| v.get(key))
+                .and_then(|x| x.as_f64())
+        };
+        let vs_torch = match (of("samples_per_s"), of("best_samples_per_s")) {
+            (Some(t), Some(tb)) => format!(
+                "PyTorch same run {t:.0} samples/s (best round {tb:.0}) -> {:.2}x (vs its best round {:.2}x)",
+                sps / t,
+                sps / tb
+            ),
+            (Some(t), None) => format!("PyTorch same run {t:.0} samples/s -> {:.2}x", sps / t),
+            _ => "PyTorch not measured".to_string(),
         };
         println!(
             "train {name}: {:.0} samples/s; floor {:.0} samples/s ({:.0} kFLOP/sample at {rate:.1} GFLOP/s); {:.0}% of floor; {vs_torch}",

@@ -21,7 +21,7 @@ use rand_chacha::ChaCha8Rng;
 use std::process::Command;
 
 mod common;
-use common::{best_gemm_rate, gemm_rate, median};
+use common::{gemm_rate, median, FloorRate};
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
@@ -94,8 +94,12 @@ fn main() {
         rows * 2.0 * (h * h * 2 + h * 6) as f64 + (na * n) as f64 * 2.0 * (f * h) as f64;
     let solve_flops = 6.0 * 2.0 * n as f64 * ((na * k) * (na * k)) as f64;
     let skinny = gemm_rate(4096, h, h, gemm::Parallelism::Rayon(0));
-    let rate = best_gemm_rate();
-    println!("matmul rate this run: best (2048^3) {rate:.1} GFLOP/s; the step's 4096x{h}x{h} shape {skinny:.1} GFLOP/s");
+    let floor_rate = FloorRate::measure();
+    let rate = floor_rate.gflops;
+    println!(
+        "{}; the step's 4096x{h}x{h} shape {skinny:.1} GFLOP/s with gemm",
+        floor_rate.describe()
+    );
     let floor_s = (fwd_flops + solve_flops) / (rate * 1e9);
     for (label, folds) in [
         ("plain least squares (the paper's)", 0usize),

@@ -41,7 +41,7 @@
 
 use crate::bundle::write_atomic;
 use crate::features::{build_inputs, check_wrenches, WRENCH_DIM};
-use crate::mlp::{bias_act, forward_from, matmul_xwt, Activation, MlpWork};
+use crate::mlp::{bias_act, forward_from, matmul_xwt, simd, Activation, MlpWork};
 use crate::{LeapError, LeapModel, Pose, Wrench};
 use nalgebra::{DMatrix, DVector, SymmetricEigen};
 use rayon::prelude::*;
@@ -391,23 +391,42 @@ impl EnsembleBuffers {
             let rows = dst.len() / 6;
             // Either several whole members (s0 = 0, rows = mc * n) or a block of one member.
             let len = rows.min(n - s0);
-            {
-                let h = &mut work.acts[1][..rows * h1];
-                for (jj, hm) in h.chunks_mut(len * h1).enumerate() {
-                    let s = &shift[(i0 + jj) * h1..(i0 + jj + 1) * h1];
-                    let fr_all = &first[s0 * h1..(s0 + len) * h1];
-                    for (hr, fr) in hm.chunks_exact_mut(h1).zip(fr_all.chunks_exact(h1)) {
-                        for ((o, a), b) in hr.iter_mut().zip(fr).zip(s) {
-                            let v = a + b;
-                            *o = match act {
-                                Some(Activation::Relu) => v.max(0.0),
-                                Some(Activation::Silu) => v / (1.0 + (-v).exp()),
-                                None => v,
-                            };
+            simd(
+                #[inline(always)]
+                || {
+                    let h = &mut work.acts[1][..rows * h1];
+                    for (jj, hm) in h.chunks_mut(len * h1).enumerate() {
+                        let s = &shift[(i0 + jj) * h1..(i0 + jj + 1) * h1];
+                        let fr_all = &first[s0 * h1..(s0 + len) * h1];
+                        let rows = hm.chunks_exact_mut(h1).zip(fr_all.chunks_exact(h1));
+                        // One loop per activation, so that each vectorises.
+                        match act {
+                            Some(Activation::Relu) => {
+                                for (hr, fr) in rows {
+                                    for ((o, a), b) in hr.iter_mut().zip(fr).zip(s) {
+                                        *o = (a + b).max(0.0);
+                                    }
+                                }
+                            }
+                            Some(Activation::Silu) => {
+                                for (hr, fr) in rows {
+                                    for ((o, a), b) in hr.iter_mut().zip(fr).zip(s) {
+                                        let v = a + b;
+                                        *o = v / (1.0 + (-v).exp());
+                                    }
+                                }
+                            }
+                            None => {
+                                for (hr, fr) in rows {
+                                    for ((o, a), b) in hr.iter_mut().zip(fr).zip(s) {
+                                        *o = a + b;
+                                    }
+                                }
+                            }
                         }
                     }
-                }
-            }
+                },
+            );
             forward_from(p, work, rows, 1);
             let o = work.output(rows);
             for (d, s) in dst.chunks_exact_mut(6).zip(o.chunks_exact(6)) {
@@ -513,33 +532,86 @@ pub fn solve_ensemble_weights(
     })
 }
 
-fn gram(y: &[f64], n: usize, k: usize) -> Vec<f64> {
+/// Gram matrix `Y^T Y`, `Y^T t` and `t^T t` over rows `s0..s1` of a column-major
+/// `y` (`n x k`): the sufficient statistics of the least squares on those rows.
+struct BlockStats {
+    g: DMatrix<f64>,
+    b: DVector<f64>,
+    tt: f64,
+}
+
+fn block_stats(y: &[f64], t: &[f64], n: usize, k: usize, s0: usize, s1: usize) -> BlockStats {
+    let m = s1 - s0;
+    assert!(s0 <= s1 && s1 <= n && y.len() >= n * k && t.len() >= n);
     let mut g = vec![0.0f64; k * k];
-    // SAFETY: dst (i, j) -> i*k + j; lhs = Y^T: (i, p) -> i*n + p; rhs = Y: (p, j) -> j*n + p.
-    unsafe {
-        gemm::gemm(
-            k,
-            k,
-            n,
-            g.as_mut_ptr(),
-            1,
-            k as isize,
-            false,
-            y.as_ptr(),
-            1,
-            n as isize,
-            y.as_ptr(),
-            n as isize,
-            1,
-            1.0f64,
-            1.0f64,
-            false,
-            false,
-            false,
-            gemm::Parallelism::None,
-        );
+    let mut b = vec![0.0f64; k];
+    if m > 0 {
+        let y0 = y[s0..].as_ptr();
+        // SAFETY: dst (i, j) -> i*k + j; lhs = Y^T: (i, p) -> s0 + i*n + p;
+        // rhs = Y: (p, j) -> s0 + j*n + p, with i, j < k and p < m = s1 - s0.
+        unsafe {
+            gemm::gemm(
+                k,
+                k,
+                m,
+                g.as_mut_ptr(),
+                1,
+                k as isize,
+                false,
+                y0,
+                1,
+                n as isize,
+                y0,
+                n as isize,
+                1,
+                1.0f64,
+                1.0f64,
+                false,
+                false,
+                false,
+                gemm::Parallelism::None,
+            );
+        }
+        // SAFETY: dst (i, 0) -> i; lhs as above; rhs t: (p, 0) -> s0 + p.
+        unsafe {
+            gemm::gemm(
+                k,
+                1,
+                m,
+                b.as_mut_ptr(),
+                1,
+                1,
+                false,
+                y0,
+                1,
+                n as isize,
+                t[s0..].as_ptr(),
+                1,
+                1,
+                1.0f64,
+                1.0f64,
+                false,
+                false,
+                false,
+                gemm::Parallelism::None,
+            );
+        }
     }
-    g
+    BlockStats {
+        g: DMatrix::from_row_slice(k, k, &g),
+        b: DVector::from_vec(b),
+        tt: t[s0..s1].iter().map(|v| v * v).sum(),
+    }
+}
+
+/// Row ranges of the blocked cross-validation, or `None` when the window is too
+/// short for a well-posed fit on all blocks but one.
+fn cv_blocks(n: usize, k: usize, folds: usize) -> Option<Vec<(usize, usize)>> {
+    (folds >= 2 && n >= folds * k * 2).then(|| {
+        (0..folds)
+            .map(|f| (f * n / folds, (f + 1) * n / folds))
+            .collect()
+    })
 }
 
 /// Returns (weights, condition number, residual rms, ridge lambda if used, note).
@@ -566,17 +638,24 @@ pub(crate) fn solve_with_prior(
     name: &str,
     prior: &[f64],
 ) -> ComponentSolve {
-    let g = gram(y, n, k);
-    let gm = DMatrix::from_row_slice(k, k, &g);
-    let mut b = DVector::zeros(k);
-    for i in 0..k {
-        b[i] = y[i * n..(i + 1) * n]
+    // One pass of matmuls over the window gives the statistics of every
+    // cross-validation block; the whole window's are their sum.
+    let bounds = cv_blocks(n, k, cfg.blocked_cv_folds);
+    let blocks: Vec<BlockStats> = match &bounds {
+        Some(bounds) => bounds
             .iter()
-            .zip(t)
-            .map(|(a, c)| a * c)
-            .sum();
+            .map(|&(s0, s1)| block_stats(y, t, n, k, s0, s1))
+            .collect(),
+        None => vec![block_stats(y, t, n, k, 0, n)],
+    };
+    let mut gm = blocks[0].g.clone();
+    let mut b = blocks[0].b.clone();
+    let mut yy = blocks[0].tt;
+    for bl in &blocks[1..] {
+        gm += &bl.g;
+        b += &bl.b;
+        yy += bl.tt;
     }
-    let yy: f64 = t.iter().map(|v| v * v).sum();
     let spec = match cfg.solver {
         Solver::NormalEquations => {
             let e = SymmetricEigen::new(gm.clone());
@@ -604,12 +683,11 @@ pub(crate) fn solve_with_prior(
     };
     let short = (n as f64) < cfg.min_samples_per_member * k as f64;
     let ill = cond.is_nan() || cond > cfg.max_condition;
-    let cv_lambda =
-        if !short && !ill && !cfg.always_ridge && lmax > 0.0 && cfg.blocked_cv_folds >= 2 {
-            blocked_cv_lambda(y, t, n, k, prior, cfg.blocked_cv_folds, lmax)
-        } else {
-            None
-        };
+    let cv_lambda = if !short && !ill && !cfg.always_ridge && lmax > 0.0 && bounds.is_some() {
+        blocked_cv_lambda(&blocks, &gm, &b, k, prior, lmax)
+    } else {
+        None
+    };
     let (a, lambda, note) = if let Some(lam) = cv_lambda {
         let a0 = DVector::from_column_slice(prior);
         let c = spec.v.tr_mul(&(&b - &gm * &a0));
@@ -700,62 +778,41 @@ pub(crate) fn solve_with_prior(
 /// time blocks of the window; `None` when plain least squares (lambda = 0) wins, or
 /// when a block is too short to leave a well-posed fit on the rest.
 fn blocked_cv_lambda(
-    y: &[f64],
-    t: &[f64],
-    n: usize,
+    blocks: &[BlockStats],
+    g_all: &DMatrix<f64>,
+    b_all: &DVector<f64>,
     k: usize,
     prior: &[f64],
-    folds: usize,
     lmax: f64,
 ) -> Option<f64> {
-    if n < folds * k * 2 {
-        return None;
-    }
     let a0 = DVector::from_column_slice(prior);
-    // Per block: Gram, Y^T t and t^T t of its rows (column-major y: column i = member i).
-    let bounds: Vec<(usize, usize)> = (0..folds)
-        .map(|f| (f * n / folds, (f + 1) * n / folds))
-        .collect();
-    let mut blocks = Vec::with_capacity(folds);
-    for &(s0, s1) in &bounds {
-        let mut g = DMatrix::<f64>::zeros(k, k);
-        let mut b = DVector::<f64>::zeros(k);
-        for i in 0..k {
-            let ci = &y[i * n + s0..i * n + s1];
-            b[i] = ci.iter().zip(&t[s0..s1]).map(|(a, c)| a * c).sum();
-            for j in 0..=i {
-                let cj = &y[j * n + s0..j * n + s1];
-                let v: f64 = ci.iter().zip(cj).map(|(a, c)| a * c).sum();
-                g[(i, j)] = v;
-                g[(j, i)] = v;
-            }
-        }
-        let tt: f64 = t[s0..s1].iter().map(|v| v * v).sum();
-        blocks.push((g, b, tt));
-    }
-    let g_all: DMatrix<f64> = blocks
-        .iter()
-        .fold(DMatrix::zeros(k, k), |acc, b| acc + &b.0);
-    let b_all: DVector<f64> = blocks.iter().fold(DVector::zeros(k), |acc, b| acc + &b.1);
     let mut lambdas = vec![0.0];
     lambdas.extend((0..=56).map(|step| lmax * 10f64.powf(-(step as f64) / 4.0)));
-    let mut sse = vec![0.0f64; lambdas.len()];
-    for (g_f, b_f, tt_f) in &blocks {
-        let g_tr = &g_all - g_f;
-        let b_tr = &b_all - b_f;
+    let nl = lambdas.len();
+    let mut sse = vec![0.0f64; nl];
+    for bl in blocks {
+        let g_tr = g_all - &bl.g;
+        let b_tr = b_all - &bl.b;
         let e = SymmetricEigen::new(g_tr.clone());
         let lam_tr: Vec<f64> = e.eigenvalues.iter().map(|&l| l.max(0.0)).collect();
         let c = e.eigenvectors.tr_mul(&(&b_tr - &g_tr * &a0));
-        for (li, &lam) in lambdas.iter().enumerate() {
-            let mut a = a0.clone();
-            for i in 0..k {
-                let d = lam_tr[i] + lam;
-                if d > 0.0 {
-                    a += e.eigenvectors.column(i) * (c[i] / d);
-                }
+        // All lambdas at once: column l of `a` is the ridge fit at lambdas[l].
+        let coef = DMatrix::from_fn(k, nl, |i, li| {
+            let d = lam_tr[i] + lambdas[li];
+            if d > 0.0 {
+                c[i] / d
+            } else {
+                0.0
             }
+        });
+        let mut a = &e.eigenvectors * coef;
+        for mut col in a.column_iter_mut() {
+            col += &a0;
+        }
+        let ga = &bl.g * &a;
+        for (li, s) in sse.iter_mut().enumerate() {
             // Held-out squared error t^T t - 2 a^T b + a^T G a on the block.
-            sse[li] += tt_f - 2.0 * a.dot(b_f) + a.dot(&(g_f * &a));
+            *s += bl.tt - 2.0 * a.column(li).dot(&bl.b) + a.column(li).dot(&ga.column(li));
         }
     }
     let (best, best_sse) = sse
@@ -767,7 +824,7 @@ fn blocked_cv_lambda(
     // Plain least squares (the paper's solve) unless a penalty clearly generalises better
     // across blocks: rounding alone must not switch a noise-free fit to ridge.
     let plain = sse[0];
-    let energy: f64 = blocks.iter().map(|b| b.2).sum();
+    let energy: f64 = blocks.iter().map(|b| b.tt).sum();
     let better = *best_sse < 0.99 * plain && plain - best_sse > 1e-12 * energy;
     (!plain.is_finite() || better).then(|| lambdas[best])
 }

@@ -48,6 +48,18 @@ impl Activation {
 /// Rows per elementwise chunk: fixed so that reductions are thread-count independent.
 const CHUNK_ROWS: usize = 64;
 
+/// Runs `f` compiled for the widest instruction set this CPU has (AVX-512 or
+/// AVX2, detected at run time through `pulp`). The crate is built for the
+/// baseline x86-64 (SSE2), so without this the elementwise passes between the
+/// AVX-512 matmuls run 4 lanes wide, or scalar, and take a fifth of a training
+/// step. Elementwise arithmetic keeps its order, so the numbers are the same.
+/// Callers mark the closure `#[inline(always)]`: a closure that is not inlined
+/// into pulp's target-feature function is compiled for the baseline again.
+#[inline(always)]
+pub(crate) fn simd<R>(f: impl FnOnce() -> R) -> R {
+    pulp::Arch::new().dispatch(f)
+}
+
 /// A fully connected network `sizes[0] -> sizes[1] -> ... -> sizes[L]`.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Mlp {
@@ -310,38 +322,43 @@ pub(crate) fn bias_act(
     par: bool,
 ) {
     let chunk = CHUNK_ROWS * cols;
-    let body = |(yc, pc): (&mut [f32], Option<&mut [f32]>)| match (act, pc) {
-        (Some(Activation::Silu), Some(pc)) => {
-            for (yr, pr) in yc.chunks_exact_mut(cols).zip(pc.chunks_exact_mut(cols)) {
-                for ((v, p), b) in yr.iter_mut().zip(pr.iter_mut()).zip(bias) {
-                    let a = *v + b;
-                    *p = a;
-                    *v = a / (1.0 + (-a).exp());
+    let body = |(yc, pc): (&mut [f32], Option<&mut [f32]>)| {
+        simd(
+            #[inline(always)]
+            || match (act, pc) {
+                (Some(Activation::Silu), Some(pc)) => {
+                    for (yr, pr) in yc.chunks_exact_mut(cols).zip(pc.chunks_exact_mut(cols)) {
+                        for ((v, p), b) in yr.iter_mut().zip(pr.iter_mut()).zip(bias) {
+                            let a = *v + b;
+                            *p = a;
+                            *v = a / (1.0 + (-a).exp());
+                        }
+                    }
                 }
-            }
-        }
-        (Some(Activation::Silu), None) => {
-            for yr in yc.chunks_exact_mut(cols) {
-                for (v, b) in yr.iter_mut().zip(bias) {
-                    let a = *v + b;
-                    *v = a / (1.0 + (-a).exp());
+                (Some(Activation::Silu), None) => {
+                    for yr in yc.chunks_exact_mut(cols) {
+                        for (v, b) in yr.iter_mut().zip(bias) {
+                            let a = *v + b;
+                            *v = a / (1.0 + (-a).exp());
+                        }
+                    }
                 }
-            }
-        }
-        (Some(Activation::Relu), _) => {
-            for yr in yc.chunks_exact_mut(cols) {
-                for (v, b) in yr.iter_mut().zip(bias) {
-                    *v = (*v + b).max(0.0);
+                (Some(Activation::Relu), _) => {
+                    for yr in yc.chunks_exact_mut(cols) {
+                        for (v, b) in yr.iter_mut().zip(bias) {
+                            *v = (*v + b).max(0.0);
+                        }
+                    }
                 }
-            }
-        }
-        (None, _) => {
-            for yr in yc.chunks_exact_mut(cols) {
-                for (v, b) in yr.iter_mut().zip(bias) {
-                    *v += b;
+                (None, _) => {
+                    for yr in yc.chunks_exact_mut(cols) {
+                        for (v, b) in yr.iter_mut().zip(bias) {
+                            *v += b;
+                        }
+                    }
                 }
-            }
-        }
+            },
+        )
     };
     match (pre, par) {
         (Some(pre), true) => y
@@ -376,38 +393,43 @@ pub(crate) fn act_backward_colsum(
     let nchunks = rows.div_ceil(CHUNK_ROWS);
     let partials = &mut partials[..nchunks * cols];
     let body = |(ci, (dc, part)): (usize, (&mut [f32], &mut [f32]))| {
-        part.fill(0.0);
-        let r0 = ci * chunk;
-        match act {
-            Some(Activation::Relu) => {
-                let hc = &h[r0..r0 + dc.len()];
-                for (dr, hr) in dc.chunks_exact_mut(cols).zip(hc.chunks_exact(cols)) {
-                    for ((g, &hv), s) in dr.iter_mut().zip(hr).zip(part.iter_mut()) {
-                        if hv <= 0.0 {
-                            *g = 0.0;
+        simd(
+            #[inline(always)]
+            || {
+                part.fill(0.0);
+                let r0 = ci * chunk;
+                match act {
+                    Some(Activation::Relu) => {
+                        let hc = &h[r0..r0 + dc.len()];
+                        for (dr, hr) in dc.chunks_exact_mut(cols).zip(hc.chunks_exact(cols)) {
+                            for ((g, &hv), s) in dr.iter_mut().zip(hr).zip(part.iter_mut()) {
+                                // A select, not a branch, so that the row vectorises.
+                                let v = if hv <= 0.0 { 0.0 } else { *g };
+                                *g = v;
+                                *s += v;
+                            }
                         }
-                        *s += *g;
+                    }
+                    Some(Activation::Silu) => {
+                        let pc = &pre[r0..r0 + dc.len()];
+                        for (dr, pr) in dc.chunks_exact_mut(cols).zip(pc.chunks_exact(cols)) {
+                            for ((g, &a), s) in dr.iter_mut().zip(pr).zip(part.iter_mut()) {
+                                let sg = 1.0 / (1.0 + (-a).exp());
+                                *g *= sg * (1.0 + a * (1.0 - sg));
+                                *s += *g;
+                            }
+                        }
+                    }
+                    None => {
+                        for dr in dc.chunks_exact(cols) {
+                            for (g, s) in dr.iter().zip(part.iter_mut()) {
+                                *s += *g;
+                            }
+                        }
                     }
                 }
-            }
-            Some(Activation::Silu) => {
-                let pc = &pre[r0..r0 + dc.len()];
-                for (dr, pr) in dc.chunks_exact_mut(cols).zip(pc.chunks_exact(cols)) {
-                    for ((g, &a), s) in dr.iter_mut().zip(pr).zip(part.iter_mut()) {
-                        let sg = 1.0 / (1.0 + (-a).exp());
-                        *g *= sg * (1.0 + a * (1.0 - sg));
-                        *s += *g;
-                    }
-                }
-            }
-            None => {
-                for dr in dc.chunks_exact(cols) {
-                    for (g, s) in dr.iter().zip(part.iter_mut()) {
-                        *s += *g;
-                    }
-                }
-            }
-        }
+            },
+        )
     };
     if par {
         d.par_chunks_mut(chunk)
@@ -714,14 +736,19 @@ impl AdamW {
             .zip(self.m.par_chunks_mut(C))
             .zip(self.v.par_chunks_mut(C))
             .for_each(|(((p, g), m), v)| {
-                for j in 0..p.len() {
-                    let gj = g[j];
-                    let mj = b1 * m[j] + (1.0 - b1) * gj;
-                    let vj = b2 * v[j] + (1.0 - b2) * gj * gj;
-                    m[j] = mj;
-                    v[j] = vj;
-                    p[j] = p[j] * decay - step * mj / (vj.sqrt() * inv_sqrt_bc2 + eps);
-                }
+                simd(
+                    #[inline(always)]
+                    || {
+                        for j in 0..p.len() {
+                            let gj = g[j];
+                            let mj = b1 * m[j] + (1.0 - b1) * gj;
+                            let vj = b2 * v[j] + (1.0 - b2) * gj * gj;
+                            m[j] = mj;
+                            v[j] = vj;
+                            p[j] = p[j] * decay - step * mj / (vj.sqrt() * inv_sqrt_bc2 + eps);
+                        }
+                    },
+                )
             });
     }
 }

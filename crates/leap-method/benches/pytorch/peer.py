@@ -11,6 +11,8 @@ Steps, mirroring the Rust code:
            per wrench component over the K member predictions (torch.linalg.lstsq).
   train  : one AdamW step of a 12-h...-6 ReLU MLP on a batch of B samples (MSE loss),
            reported as samples per second.
+  matmul : a large square f32 product (torch.mm, MKL here), so that the Rust benches can
+           set their floors at the better of their own and PyTorch's best matmul rate.
 """
 
 import argparse
@@ -55,7 +57,19 @@ def bench_adapt(hidden, layers, n, k, reps):
             times.append(time.perf_counter() - t0)
     assert w.shape == (6, k, 1)
     return {"step": "adapt", "hidden": hidden, "layers": layers, "n": n, "k": k,
-            "median_s": median(times[1:])}
+            "median_s": median(times[1:]), "min_s": min(times[1:])}
+
+
+def bench_matmul(n, reps):
+    a = torch.full((n, n), 0.5)
+    b = torch.full((n, n), 0.25)
+    c = torch.mm(a, b)
+    best = 0.0
+    for _ in range(reps):
+        t0 = time.perf_counter()
+        torch.mm(a, b, out=c)
+        best = max(best, 2.0 * n ** 3 / (time.perf_counter() - t0) / 1e9)
+    return {"step": "matmul", "n": n, "gflops": best}
 
 
 def bench_train(hidden, layers, batch, steps):
@@ -68,19 +82,26 @@ def bench_train(hidden, layers, batch, steps):
         opt.zero_grad(set_to_none=True)
         torch.nn.functional.mse_loss(net(x), y).backward()
         opt.step()
-    t0 = time.perf_counter()
-    for _ in range(steps):
-        opt.zero_grad(set_to_none=True)
-        torch.nn.functional.mse_loss(net(x), y).backward()
-        opt.step()
-    dt = time.perf_counter() - t0
+    # Rounds of `steps // rounds` steps: the mean over all of them, and the best round
+    # (the shared machine's load comes and goes).
+    rounds = 3
+    per = max(1, steps // rounds)
+    dts = []
+    for _ in range(rounds):
+        t0 = time.perf_counter()
+        for _ in range(per):
+            opt.zero_grad(set_to_none=True)
+            torch.nn.functional.mse_loss(net(x), y).backward()
+            opt.step()
+        dts.append(time.perf_counter() - t0)
     return {"step": "train", "hidden": hidden, "layers": layers, "batch": batch,
-            "samples_per_s": batch * steps / dt}
+            "samples_per_s": batch * per * rounds / sum(dts),
+            "best_samples_per_s": batch * per / min(dts)}
 
 
 def main():
     p = argparse.ArgumentParser()
-    p.add_argument("step", choices=["adapt", "train"])
+    p.add_argument("step", choices=["adapt", "train", "matmul"])
     p.add_argument("--hidden", type=int, default=128)
     p.add_argument("--layers", type=int, default=3)
     p.add_argument("--n", type=int, default=3000)
@@ -93,6 +114,8 @@ def main():
     torch.set_num_threads(a.threads)
     if a.step == "adapt":
         r = bench_adapt(a.hidden, a.layers, a.n, a.k, a.reps)
+    elif a.step == "matmul":
+        r = bench_matmul(a.n, a.reps)
     else:
         r = bench_train(a.hidden, a.layers, a.batch, a.steps)
     r["torch"] = torch.__version__
