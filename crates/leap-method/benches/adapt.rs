@@ -123,9 +123,11 @@ fn main() {
             _ => "PyTorch not measured".to_string(),
         };
         println!(
-            "adapt 12-{h}x3-6, N={n}, K={k}: forward+solve {t:.1} ms (best {t_min:.1}; forward {:.1} ms, normal-equation solve {:.2} ms, SVD solve {:.1} ms, preprocessing {:.2} ms); floor {:.1} ms ({:.2} GFLOP at {rate:.1} GFLOP/s; the step's own 4096x{h}x{h} shape runs at {skinny:.1} with gemm) -> {:.2}x floor (best {:.2}x); {vs_torch}; cond {:.1e}, ridge {}",
-            median(fw) * 1e3,
-            median(so) * 1e3,
+            "adapt 12-{h}x3-6, N={n}, K={k}: forward+solve {t:.1} ms (best {t_min:.1}; forward {:.1} ms (best {:.1}), normal-equation solve {:.2} ms (best {:.2}), SVD solve {:.1} ms, preprocessing {:.2} ms); floor {:.1} ms ({:.2} GFLOP at {rate:.1} GFLOP/s; the step's own 4096x{h}x{h} shape runs at {skinny:.1} with gemm) -> {:.2}x floor (best {:.2}x); {vs_torch}; cond {:.1e}, ridge {}",
+            median(fw.clone()) * 1e3,
+            min(&fw) * 1e3,
+            median(so.clone()) * 1e3,
+            min(&so) * 1e3,
             median(svd) * 1e3,
             median(pre) * 1e3,
             floor * 1e3,
