@@ -1,21 +1,22 @@
 //! Hand-written multilayer perceptron: forward, backward and AdamW without an autograd graph.
 //!
-//! Training speed is a requirement (DEVELOPERS.md: PyTorch CPU trains a
-//! 12-256-256-6 MLP at ~205k samples/s on the 2-core box, candle used through
-//! its graph ~36k). The time of a small MLP step is the matmuls plus whatever
-//! is spent around them, so this module keeps "around" small:
+//! Training speed is a requirement: at least PyTorch's on the same network and
+//! batch, measured side by side by `benches/train.rs` (docs/performance.md). The
+//! time of a small MLP step is the matmuls plus whatever is spent around them,
+//! so this module keeps "around" small:
 //!
 //! * all parameters of a network live in one contiguous `Vec<f32>` (per layer:
 //!   weight `[out, in]` row-major, as `torch.nn.Linear`, then bias `[out]`), so
 //!   AdamW is one fused pass over four slices;
 //! * activations, gradients and partial sums are preallocated in [`MlpWork`];
 //! * matmuls go straight into those buffers through the `gemm` crate (the
-//!   kernel candle's CPU backend uses) with strided operands, so transposes
-//!   are free;
+//!   kernel candle's CPU backend uses; AVX-512 kernels where the CPU has them)
+//!   with strided operands, so transposes are free;
 //! * bias + activation is one pass after the forward matmul; the activation
 //!   derivative and the bias gradient (a column sum) are one pass after the
 //!   backward matmul;
-//! * elementwise passes are split into fixed-size row chunks with rayon and
+//! * elementwise passes run compiled for the CPU's widest vectors (`simd`);
+//! * they are split into fixed-size row chunks with rayon and
 //!   column sums are reduced chunk by chunk in a fixed order, so the numbers do
 //!   not depend on the number of threads.
 
