@@ -828,3 +828,130 @@ fn blocked_cv_lambda(
     let better = *best_sse < 0.99 * plain && plain - best_sse > 1e-12 * energy;
     (!plain.is_finite() || better).then(|| lambdas[best])
 }
+
+#[cfg(test)]
+mod tests {
+    //! The matmul-based cross-validation against the direct per-block sums it replaced.
+    use super::*;
+    use rand::{RngExt, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    /// The blocked cross-validation as first written: per-block Gram matrices from
+    /// scalar dot products, one penalty and one column at a time.
+    fn reference_blocked_cv(
+        y: &[f64],
+        t: &[f64],
+        n: usize,
+        k: usize,
+        folds: usize,
+        lmax: f64,
+    ) -> Option<f64> {
+        let a0 = DVector::from_element(k, 1.0 / k as f64);
+        let mut blocks = Vec::new();
+        for f in 0..folds {
+            let (s0, s1) = (f * n / folds, (f + 1) * n / folds);
+            let mut g = DMatrix::<f64>::zeros(k, k);
+            let mut b = DVector::<f64>::zeros(k);
+            for i in 0..k {
+                let ci = &y[i * n + s0..i * n + s1];
+                b[i] = ci.iter().zip(&t[s0..s1]).map(|(a, c)| a * c).sum();
+                for j in 0..k {
+                    let cj = &y[j * n + s0..j * n + s1];
+                    g[(i, j)] = ci.iter().zip(cj).map(|(a, c)| a * c).sum();
+                }
+            }
+            let tt: f64 = t[s0..s1].iter().map(|v| v * v).sum();
+            blocks.push((g, b, tt));
+        }
+        let g_all = blocks
+            .iter()
+            .fold(DMatrix::zeros(k, k), |acc, b| acc + &b.0);
+        let b_all = blocks.iter().fold(DVector::zeros(k), |acc, b| acc + &b.1);
+        let mut lambdas = vec![0.0];
+        lambdas.extend((0..=56).map(|step| lmax * 10f64.powf(-(step as f64) / 4.0)));
+        let mut sse = vec![0.0f64; lambdas.len()];
+        for (g_f, b_f, tt_f) in &blocks {
+            let g_tr = &g_all - g_f;
+            let e = SymmetricEigen::new(g_tr.clone());
+            let c = e.eigenvectors.tr_mul(&(&b_all - b_f - &g_tr * &a0));
+            for (li, &lam) in lambdas.iter().enumerate() {
+                let mut a = a0.clone();
+                for i in 0..k {
+                    let d = e.eigenvalues[i].max(0.0) + lam;
+                    if d > 0.0 {
+                        a += e.eigenvectors.column(i) * (c[i] / d);
+                    }
+                }
+                sse[li] += tt_f - 2.0 * a.dot(b_f) + a.dot(&(g_f * &a));
+            }
+        }
+        let (best, best_sse) = sse
+            .iter()
+            .enumerate()
+            .skip(1)
+            .min_by(|x, y| x.1.total_cmp(y.1))?;
+        let energy: f64 = blocks.iter().map(|b| b.2).sum();
+        let better = *best_sse < 0.99 * sse[0] && sse[0] - best_sse > 1e-12 * energy;
+        better.then(|| lambdas[best])
+    }
+
+    #[test]
+    fn matmul_cross_validation_matches_the_direct_sums() {
+        let (n, k, folds) = (600, 8, 5);
+        let mut chosen = 0;
+        for (seed, noise) in [(1u64, 0.0), (2, 0.05), (3, 1.0), (4, 5.0), (5, 20.0)] {
+            let mut rng = ChaCha8Rng::seed_from_u64(seed);
+            // Nearly collinear members (as ensemble members are) and a noisy target.
+            let base: Vec<f64> = (0..n).map(|s| (s as f64 * 0.01).sin()).collect();
+            let y: Vec<f64> = (0..k * n)
+                .map(|j| base[j % n] + 0.05 * rng.random_range(-1.0..1.0))
+                .collect();
+            let t: Vec<f64> = (0..n)
+                .map(|s| {
+                    (0..k).map(|i| y[i * n + s] / k as f64).sum::<f64>()
+                        + noise * rng.random_range(-1.0..1.0)
+                })
+                .collect();
+            let blocks: Vec<BlockStats> = cv_blocks(n, k, folds)
+                .unwrap()
+                .into_iter()
+                .map(|(s0, s1)| block_stats(&y, &t, n, k, s0, s1))
+                .collect();
+            let mut g = blocks[0].g.clone();
+            let mut b = blocks[0].b.clone();
+            for bl in &blocks[1..] {
+                g += &bl.g;
+                b += &bl.b;
+            }
+            // The summed block statistics are the window's.
+            for i in 0..k {
+                let ci = &y[i * n..(i + 1) * n];
+                let bi: f64 = ci.iter().zip(&t).map(|(a, c)| a * c).sum();
+                assert!((b[i] - bi).abs() <= 1e-9 * bi.abs().max(1.0), "b[{i}]");
+                for j in 0..k {
+                    let gij: f64 = ci
+                        .iter()
+                        .zip(&y[j * n..(j + 1) * n])
+                        .map(|(a, c)| a * c)
+                        .sum();
+                    assert!(
+                        (g[(i, j)] - gij).abs() <= 1e-9 * gij.abs().max(1.0),
+                        "G[{i},{j}]"
+                    );
+                }
+            }
+            let lmax = SymmetricEigen::new(g.clone())
+                .eigenvalues
+                .iter()
+                .cloned()
+                .fold(0.0, f64::max);
+            let prior = vec![1.0 / k as f64; k];
+            let ours = blocked_cv_lambda(&blocks, &g, &b, k, &prior, lmax);
+            let reference = reference_blocked_cv(&y, &t, n, k, folds, lmax);
+            assert_eq!(ours, reference, "seed {seed}, noise {noise}");
+            chosen += usize::from(ours.is_some());
+        }
+        // The cases cover both outcomes: plain least squares kept, and a penalty chosen.
+        assert!(chosen > 0 && chosen < 5, "{chosen} of 5 chose a penalty");
+    }
+}
