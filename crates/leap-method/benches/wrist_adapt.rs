@@ -9,7 +9,7 @@
 //! FLOPs (forward rows x the predictor's matmuls after the shared first layer, plus the
 //! six 6000 x 180 Gram matrices) / the best f32 matmul rate of the same run (a 2048^3
 //! product; the rate of the step's own 4096 x 128 x 128 shape is printed beside it). The PyTorch peer (benches/pytorch/wrist_adapt_peer.py) runs
-//! the same step on the same machine when `$LEAP_PYTHON` (default `python3`) imports
+//! the same step on the same machine when `$LEAP_TORCH_PYTHON` (else `$LEAP_PYTHON`, else `python3`) imports
 //! torch; otherwise the bench says that torch is missing.
 //! Run: `cargo bench -p leap-method --bench wrist_adapt` (`-- --quick`: N = 1500).
 
@@ -143,14 +143,17 @@ fn main() {
 
 /// Runs the PyTorch peer on the same machine, same sizes and thread count.
 fn peer(n: usize, k: usize, na: usize, h: usize, threads: usize, ours_s: f64) {
-    let python = std::env::var("LEAP_PYTHON").unwrap_or_else(|_| "python3".into());
+    // The same variable as the other leap-method benches, then this bench's older one.
+    let python = std::env::var("LEAP_TORCH_PYTHON")
+        .or_else(|_| std::env::var("LEAP_PYTHON"))
+        .unwrap_or_else(|_| "python3".into());
     let has_torch = Command::new(&python)
         .args(["-c", "import torch"])
         .output()
         .map(|o| o.status.success())
         .unwrap_or(false);
     if !has_torch {
-        println!("PyTorch peer: skipped, `{python} -c \"import torch\"` fails (torch is missing; set LEAP_PYTHON to a python with torch)");
+        println!("PyTorch peer: skipped, `{python} -c \"import torch\"` fails (torch is missing; set LEAP_TORCH_PYTHON to a python with torch)");
         return;
     }
     let script = concat!(
