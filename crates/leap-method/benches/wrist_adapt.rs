@@ -9,7 +9,7 @@
 //! FLOPs (forward rows x the predictor's matmuls after the shared first layer, plus the
 //! six 6000 x 180 Gram matrices) / the best f32 matmul rate of the same run (a 2048^3
 //! product; the rate of the step's own 4096 x 128 x 128 shape is printed beside it). The PyTorch peer (benches/pytorch/wrist_adapt_peer.py) runs
-//! the same step on the same machine when `$LEAP_PYTHON` (default `python3`) imports
+//! the same step on the same machine when `$LEAP_TORCH_PYTHON` (else `$LEAP_PYTHON`, else `python3`) imports
 //! torch; otherwise the bench says that torch is missing.
 //! Run: `cargo bench -p leap-method --bench wrist_adapt` (`-- --quick`: N = 1500).
 
@@ -21,7 +21,7 @@ use rand_chacha::ChaCha8Rng;
 use std::process::Command;
 
 mod common;
-use common::{best_gemm_rate, gemm_rate, median};
+use common::{gemm_rate, median, FloorRate};
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
@@ -94,8 +94,12 @@ fn main() {
         rows * 2.0 * (h * h * 2 + h * 6) as f64 + (na * n) as f64 * 2.0 * (f * h) as f64;
     let solve_flops = 6.0 * 2.0 * n as f64 * ((na * k) * (na * k)) as f64;
     let skinny = gemm_rate(4096, h, h, gemm::Parallelism::Rayon(0));
-    let rate = best_gemm_rate();
-    println!("matmul rate this run: best (2048^3) {rate:.1} GFLOP/s; the step's 4096x{h}x{h} shape {skinny:.1} GFLOP/s");
+    let floor_rate = FloorRate::measure();
+    let rate = floor_rate.gflops;
+    println!(
+        "{}; the step's 4096x{h}x{h} shape {skinny:.1} GFLOP/s with gemm",
+        floor_rate.describe()
+    );
     let floor_s = (fwd_flops + solve_flops) / (rate * 1e9);
     for (label, folds) in [
         ("plain least squares (the paper's)", 0usize),
@@ -139,14 +143,17 @@ fn main() {
 
 /// Runs the PyTorch peer on the same machine, same sizes and thread count.
 fn peer(n: usize, k: usize, na: usize, h: usize, threads: usize, ours_s: f64) {
-    let python = std::env::var("LEAP_PYTHON").unwrap_or_else(|_| "python3".into());
+    // The same variable as the other leap-method benches, then this bench's older one.
+    let python = std::env::var("LEAP_TORCH_PYTHON")
+        .or_else(|_| std::env::var("LEAP_PYTHON"))
+        .unwrap_or_else(|_| "python3".into());
     let has_torch = Command::new(&python)
         .args(["-c", "import torch"])
         .output()
         .map(|o| o.status.success())
         .unwrap_or(false);
     if !has_torch {
-        println!("PyTorch peer: skipped, `{python} -c \"import torch\"` fails (torch is missing; set LEAP_PYTHON to a python with torch)");
+        println!("PyTorch peer: skipped, `{python} -c \"import torch\"` fails (torch is missing; set LEAP_TORCH_PYTHON to a python with torch)");
         return;
     }
     let script = concat!(
