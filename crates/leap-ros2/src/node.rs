@@ -857,8 +857,16 @@ pub fn run_model_node(
                     for o in outcomes {
                         match o.predictor {
                             Some((w, p)) => {
-                                acts[o.actuator].predictor = p;
-                                acts[o.actuator].weights = w;
+                                let a = &mut acts[o.actuator];
+                                // An accepted batch adaptation becomes the online
+                                // tracker's prior, so the two never pull apart.
+                                if let Some(t) = a.online.as_mut() {
+                                    if let Err(e) = t.set_prior(&w.weights) {
+                                        warn!(actuator = %a.cfg.name, "online prior not updated: {e}");
+                                    }
+                                }
+                                a.predictor = p;
+                                a.weights = w;
                             }
                             None => ok = false,
                         }
