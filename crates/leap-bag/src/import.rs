@@ -26,7 +26,7 @@ use crate::cdr::{
 };
 use crate::config::{PoseSource, StampSource, TopicsConfig};
 use crate::error::BagError;
-use crate::mcap_read::{read_messages, ChannelInfo, ReadSummary};
+use crate::mcap_read::{read_messages, read_messages_from_bytes, ChannelInfo, ReadSummary};
 
 /// How far a quaternion's norm may be from 1 before the message is rejected as corrupt rather
 /// than renormalised (mocap and tf publishers leave rounding of order 1e-6).
@@ -284,7 +284,12 @@ fn list<I: IntoIterator<Item = S>, S: AsRef<str>>(items: I) -> String {
     }
 }
 
-fn collect(bag: &Path, cfg: &TopicsConfig) -> Result<(Collected, ReadSummary), BagError> {
+/// `bytes`: the bag's content when it is already in memory; `bag` then only names it.
+fn collect(
+    bag: &Path,
+    bytes: Option<&[u8]>,
+    cfg: &TopicsConfig,
+) -> Result<(Collected, ReadSummary), BagError> {
     let mut roles: HashMap<String, TopicRole> = HashMap::new();
     let pose_source = cfg.pose.source().map_err(|message| BagError::Config {
         path: bag.to_path_buf(),
@@ -342,7 +347,7 @@ fn collect(bag: &Path, cfg: &TopicsConfig) -> Result<(Collected, ReadSummary), B
     // Channel checks are done once per topic+type, not per message.
     let mut checked: std::collections::HashSet<(String, String)> = Default::default();
 
-    let summary = read_messages(bag, |ch: &ChannelInfo, log_time, data| {
+    let on_message = |ch: &ChannelInfo, log_time, data: &[u8]| {
         let Some(&role) = roles.get(&ch.topic) else {
             let e = c
                 .unmapped
@@ -486,7 +491,11 @@ fn collect(bag: &Path, cfg: &TopicsConfig) -> Result<(Collected, ReadSummary), B
             }
         }
         Ok(())
-    })?;
+    };
+    let summary = match bytes {
+        Some(b) => read_messages_from_bytes(b, bag, on_message)?,
+        None => read_messages(bag, on_message)?,
+    };
     Ok((c, summary))
 }
 
@@ -618,11 +627,35 @@ pub fn import_to_sink(
     cfg: &TopicsConfig,
     sink: &mut dyn RowSink,
 ) -> Result<ImportReport, BagError> {
+    import_source_to_sink(bag, None, cfg, sink)
+}
+
+/// [`import_bag`] of a bag already in memory (a fuzzer's input, a download): the same checks,
+/// alignment and report; `name` only names the bag in errors and the report.
+pub fn import_bag_bytes(
+    bytes: &[u8],
+    name: &Path,
+    cfg: &TopicsConfig,
+) -> Result<ImportedBag, BagError> {
+    let mut sink = MemorySink::new();
+    let report = import_source_to_sink(name, Some(bytes), cfg, &mut sink)?;
+    Ok(ImportedBag {
+        segments: sink.take_segments(),
+        report,
+    })
+}
+
+fn import_source_to_sink(
+    bag: &Path,
+    bytes: Option<&[u8]>,
+    cfg: &TopicsConfig,
+    sink: &mut dyn RowSink,
+) -> Result<ImportReport, BagError> {
     cfg.validate().map_err(|message| BagError::Config {
         path: bag.to_path_buf(),
         message,
     })?;
-    let (mut c, read) = collect(bag, cfg)?;
+    let (mut c, read) = collect(bag, bytes, cfg)?;
     let mut report = ImportReport {
         bag: bag.to_path_buf(),
         grid_hz: cfg.time.grid_hz,

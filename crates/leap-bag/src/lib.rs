@@ -24,4 +24,6 @@ pub use config::{StampSource, TopicsConfig};
 pub use error::BagError;
 
 pub use export::{export_bag, export_dataset_file, ExportConfig, ExportReport};
-pub use import::{import_bag, import_to_file, import_to_sink, ImportReport, ImportedBag};
+pub use import::{
+    import_bag, import_bag_bytes, import_to_file, import_to_sink, ImportReport, ImportedBag,
+};

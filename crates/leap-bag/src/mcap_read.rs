@@ -82,14 +82,15 @@ impl ReadSummary {
     }
 }
 
-/// Random access to the file with the I/O error already naming it.
-struct File<'p> {
+/// Random access to the file (or the bytes standing in for it) with the I/O error already
+/// naming it.
+struct File<'p, R> {
     path: &'p Path,
-    f: std::fs::File,
+    f: R,
     len: u64,
 }
 
-impl File<'_> {
+impl<R: Read + Seek> File<'_, R> {
     fn io(&self, e: std::io::Error) -> BagError {
         BagError::Io {
             path: self.path.to_path_buf(),
@@ -165,7 +166,7 @@ fn plausible_chunk(body_head: &[u8], len: u64, require_crc: bool) -> bool {
 }
 
 /// Offset of the next chunk at or after `from` that parses and passes its (nonzero) CRC.
-fn resync(file: &mut File<'_>, from: u64) -> Result<Option<u64>, BagError> {
+fn resync<R: Read + Seek>(file: &mut File<'_, R>, from: u64) -> Result<Option<u64>, BagError> {
     const BLOCK: u64 = 1 << 20;
     let mut base = from;
     while base + RECORD_HEADER < file.len {
@@ -200,7 +201,7 @@ fn resync(file: &mut File<'_>, from: u64) -> Result<Option<u64>, BagError> {
 /// log time (ns) and payload. An error from `on_message` aborts the read and is returned.
 pub fn read_messages(
     path: &Path,
-    mut on_message: impl FnMut(&ChannelInfo, u64, &[u8]) -> Result<(), BagError>,
+    on_message: impl FnMut(&ChannelInfo, u64, &[u8]) -> Result<(), BagError>,
 ) -> Result<ReadSummary, BagError> {
     let io_err = |e| BagError::Io {
         path: path.to_path_buf(),
@@ -208,6 +209,30 @@ pub fn read_messages(
     };
     let f = std::fs::File::open(path).map_err(io_err)?;
     let file_bytes = f.metadata().map_err(io_err)?.len();
+    read_messages_from(f, file_bytes, path, on_message)
+}
+
+/// [`read_messages`] over a bag already in memory (a fuzzer's input, a download); `path` only
+/// names the bag in errors and reports.
+pub fn read_messages_from_bytes(
+    bytes: &[u8],
+    path: &Path,
+    on_message: impl FnMut(&ChannelInfo, u64, &[u8]) -> Result<(), BagError>,
+) -> Result<ReadSummary, BagError> {
+    read_messages_from(
+        std::io::Cursor::new(bytes),
+        bytes.len() as u64,
+        path,
+        on_message,
+    )
+}
+
+fn read_messages_from<R: Read + Seek>(
+    f: R,
+    file_bytes: u64,
+    path: &Path,
+    mut on_message: impl FnMut(&ChannelInfo, u64, &[u8]) -> Result<(), BagError>,
+) -> Result<ReadSummary, BagError> {
     let mut file = File {
         path,
         f,
@@ -322,6 +347,19 @@ pub fn read_messages(
                     }
                 }
             }
+        }
+    }
+    if saw_footer {
+        // The footer is not the end: the closing magic follows it. Without it the file was cut
+        // in its last bytes (every record is in, but a copy is incomplete and `complete` must
+        // not claim otherwise).
+        let tail = file.read_at(at, 8)?;
+        if tail.as_slice() != MAGIC {
+            summary.stopped_by = Some(format!(
+                "file ends without the closing MCAP magic after the footer (byte {at}; {} of its \
+                 8 bytes present, cut short?)",
+                tail.len()
+            ));
         }
     }
     summary.complete = saw_footer && summary.stopped_by.is_none() && summary.skipped.is_empty();

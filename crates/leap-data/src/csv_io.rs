@@ -202,11 +202,19 @@ fn locate_columns(path: &Path, header: &ByteRecord) -> Result<Columns, DataError
 /// Read and validate a whole CSV dataset.
 pub(crate) fn read_csv(path: &Path) -> Result<Vec<crate::Segment>, DataError> {
     let file = File::open(path).map_err(|e| DataError::io(path, e))?;
+    read_csv_from(BufReader::with_capacity(BUFFER_BYTES, file), path)
+}
+
+/// Read from any source; errors name `path`.
+pub(crate) fn read_csv_from<R: std::io::Read>(
+    r: R,
+    path: &Path,
+) -> Result<Vec<crate::Segment>, DataError> {
     let mut reader = csv::ReaderBuilder::new()
         .has_headers(true)
         .flexible(false)
         .buffer_capacity(BUFFER_BYTES)
-        .from_reader(BufReader::with_capacity(BUFFER_BYTES, file));
+        .from_reader(r);
     let header = reader
         .byte_headers()
         .map_err(|e| csv_error(path, e))?

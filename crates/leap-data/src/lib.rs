@@ -69,6 +69,17 @@ pub fn read_dataset(path: &Path) -> Result<Vec<Segment>, DataError> {
     }
 }
 
+/// [`read_dataset`] of a file already in memory (a fuzzer's input, an upload):
+/// the same validation and segments; the format is told by the magic bytes, and
+/// `name` only names the file in errors.
+pub fn read_dataset_bytes(bytes: &[u8], name: &Path) -> Result<Vec<Segment>, DataError> {
+    if binary::has_magic(bytes) {
+        binary::read_binary_from(bytes, bytes.len() as u64, name)
+    } else {
+        csv_io::read_csv_from(bytes, name)
+    }
+}
+
 fn sniff(path: &Path) -> Result<Format, DataError> {
     let mut head = [0u8; 8];
     let mut f = std::fs::File::open(path).map_err(|e| DataError::io(path, e))?;

@@ -132,7 +132,13 @@ impl EnsembleWeights {
 
     pub fn load(path: &Path) -> Result<EnsembleWeights, LeapError> {
         let bytes = std::fs::read(path).map_err(|e| LeapError::io(path, e))?;
-        let w: EnsembleWeights = serde_json::from_slice(&bytes)
+        EnsembleWeights::from_json_slice(&bytes, path)
+    }
+
+    /// [`EnsembleWeights::load`] of JSON already in memory (a message, a fuzzer's
+    /// input): the same checks; `path` only names the source in errors.
+    pub fn from_json_slice(bytes: &[u8], path: &Path) -> Result<EnsembleWeights, LeapError> {
+        let w: EnsembleWeights = serde_json::from_slice(bytes)
             .map_err(|e| LeapError::file(path, format!("not an ensemble weights file: {e}")))?;
         if w.format_version != WEIGHTS_FORMAT_VERSION {
             return Err(LeapError::file(

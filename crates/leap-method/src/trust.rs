@@ -257,10 +257,16 @@ impl TrustedWeights {
     /// Reads a weights file (with or without verdict and posterior) and checks it as
     /// [`EnsembleWeights::load`] does.
     pub fn load(path: &Path) -> Result<TrustedWeights, LeapError> {
-        // The plain loader checks version, shape and finiteness.
-        EnsembleWeights::load(path)?;
         let bytes = std::fs::read(path).map_err(|e| LeapError::io(path, e))?;
-        let w: TrustedWeights = serde_json::from_slice(&bytes)
+        TrustedWeights::from_json_slice(&bytes, path)
+    }
+
+    /// [`TrustedWeights::load`] of JSON already in memory: the same checks; `path`
+    /// only names the source in errors.
+    pub fn from_json_slice(bytes: &[u8], path: &Path) -> Result<TrustedWeights, LeapError> {
+        // The plain loader checks version, shape and finiteness.
+        EnsembleWeights::from_json_slice(bytes, path)?;
+        let w: TrustedWeights = serde_json::from_slice(bytes)
             .map_err(|e| LeapError::file(path, format!("not an ensemble weights file: {e}")))?;
         if let Some(p) = &w.posterior {
             let k = w.weights.members;
