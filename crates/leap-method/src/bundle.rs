@@ -275,8 +275,44 @@ impl LeapModel {
                 format!("extra_dim {} (at most 1 supported)", meta.extra_dim),
             ));
         }
+        // Sizes come from model.json: a corrupt one must neither overflow the size arithmetic
+        // nor reserve more parameters than model.safetensors can hold (each width needs at
+        // least that many f32 biases in it).
+        let max_width = bytes.len() / 4;
+        if let Some(w) = std::iter::once(cfg.latent_dim)
+            .chain(cfg.encoder_hidden.iter().copied())
+            .chain(cfg.predictor_hidden.iter().copied())
+            .find(|&w| w > max_width)
+        {
+            return Err(LeapError::file(
+                &mpath,
+                format!(
+                    "model_config has a layer of width {w}, more than the {} bytes of {WEIGHTS_FILE} can hold",
+                    bytes.len()
+                ),
+            ));
+        }
         let enc_sizes = LeapModel::encoder_sizes(&meta.scheme, cfg);
         let pred_sizes = LeapModel::predictor_sizes(meta.extra_dim, cfg);
+        let param_bytes = |sizes: &[usize]| {
+            sizes
+                .windows(2)
+                .try_fold(0usize, |n, w| {
+                    n.checked_add(w[0].checked_mul(w[1])?.checked_add(w[1])?)
+                })
+                .and_then(|n| n.checked_mul(4))
+        };
+        for (net, sizes) in [("encoder", &enc_sizes), ("predictor", &pred_sizes)] {
+            if param_bytes(sizes).is_none_or(|b| b > bytes.len()) {
+                return Err(LeapError::file(
+                    &mpath,
+                    format!(
+                        "{net} layer sizes {sizes:?} need more parameters than the {} bytes of {WEIGHTS_FILE} hold",
+                        bytes.len()
+                    ),
+                ));
+            }
+        }
         if enc_sizes != meta.encoder_sizes || pred_sizes != meta.predictor_sizes {
             return Err(LeapError::file(&mpath, format!(
                 "layer sizes {:?} / {:?} do not follow from the scheme and model_config ({:?} / {:?})",
