@@ -294,7 +294,26 @@ pub enum AlignError {
     BadGridRate(f64),
     #[error("the streams never overlap in time: {0}")]
     NoOverlap(String),
+    #[error(
+        "the common span of {span_s} s at {grid_hz} Hz is {instants} grid instants, more than \
+         {MAX_GRID_INSTANTS_PER_SAMPLE} per sample of the densest stream ({samples} samples): \
+         the stamps are far apart or wrong (a clock jump?); import the parts separately or lower \
+         [time] grid_hz"
+    )]
+    GridTooLarge {
+        span_s: f64,
+        grid_hz: f64,
+        instants: f64,
+        samples: usize,
+    },
 }
+
+/// Grid instants allowed per sample of the densest pose or wrench stream. Resampling
+/// interpolates between samples; far more instants than samples means stamps far apart (a clock
+/// jump, a corrupt stamp, a bag of two messages hours apart), and walking or storing such a grid
+/// would cost time and memory out of all proportion to the bag (a 7 kB bag once made a 940 MB
+/// grid). 50 still allows a 2 Hz stream on the default 100 Hz grid.
+pub const MAX_GRID_INSTANTS_PER_SAMPLE: usize = 50;
 
 fn max_gap_for<T>(s: &Series<T>, cfg: &AlignConfig) -> Result<i64, AlignError> {
     let med = s
@@ -355,6 +374,22 @@ pub fn align(input: &AlignInput<'_>, cfg: &AlignConfig) -> Result<Aligned, Align
         return Err(AlignError::NoOverlap(list));
     }
     let t0 = start;
+    let instants = ((end - start) as f64 * cfg.grid_hz / 1e9).floor() + 1.0;
+    let densest = input
+        .pose_series
+        .iter()
+        .map(|s| s.len())
+        .chain([input.wrench.len()])
+        .max()
+        .unwrap_or(0);
+    if instants > (MAX_GRID_INSTANTS_PER_SAMPLE * densest) as f64 {
+        return Err(AlignError::GridTooLarge {
+            span_s: (end - start) as f64 / 1e9,
+            grid_hz: cfg.grid_hz,
+            instants,
+            samples: densest,
+        });
+    }
 
     let mut gaps = Vec::new();
     let mut max_gap_ns = Vec::new();

@@ -149,3 +149,30 @@ fn cuts_of_the_seed_bags_import_what_precedes_with_a_warning() {
         assert!(recovered > 0, "{f:?}: no cut of the bag recovered any rows");
     }
 }
+
+/// Two samples per stream, far apart in time: the median period is the whole
+/// span, so no gap is seen; the grid must still not grow beyond what the bag
+/// justifies (it once interpolated ten million rows from a 7 kB bag); the same
+/// bag is committed as `fuzz/regressions/mcap_import/sparse.mcap`.
+#[test]
+fn sparse_samples_far_apart_do_not_blow_up_the_grid() {
+    use nalgebra::Isometry3;
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("sparse.mcap");
+    let mut seg = leap_data::Segment::new("s1", "", true);
+    for t in [0.0, 1e5] {
+        seg.t_s.push(t);
+        seg.poses.push(Isometry3::identity());
+        seg.wrenches.push([1.0; 6]);
+        seg.servo_rad.as_mut().unwrap().push(0.0);
+    }
+    leap_bag::export_bag(&[seg], None, &p, &leap_bag::ExportConfig::default()).unwrap();
+    let bytes = std::fs::read(&p).unwrap();
+    leap_fuzz_checks::check_for("mcap_import").unwrap()(&bytes);
+    let cfg =
+        leap_bag::TopicsConfig::from_toml_str(leap_fuzz_checks::bag::TOPICS_TF_SERVO).unwrap();
+    let err = leap_bag::import_bag_bytes(&bytes, &p, &cfg)
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("grid instants"), "{err}");
+}
