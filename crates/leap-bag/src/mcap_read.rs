@@ -127,9 +127,10 @@ fn chunk_records(record: &[u8]) -> Result<Vec<(u8, Vec<u8>)>, String> {
     let mut out = Vec::new();
     while let Some(event) = reader.next_event() {
         match event.map_err(|e| e.to_string())? {
-            LinearReadEvent::ReadRequest(n) => {
+            LinearReadEvent::ReadRequest(_) => {
                 if fed {
-                    let _ = reader.insert(n);
+                    // End of the record: say EOF without reserving the bytes asked for (a
+                    // corrupt inner length asked for up to the 1 GiB record limit).
                     reader.notify_read(0);
                 } else {
                     reader.insert(record.len()).copy_from_slice(record);
