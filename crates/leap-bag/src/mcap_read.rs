@@ -385,6 +385,52 @@ enum Handled {
     Unparseable(String),
 }
 
+/// Walks the length-prefixed fields of a record body, checking that each fits in what is left.
+struct LengthWalk<'a> {
+    rest: Option<&'a [u8]>,
+}
+
+impl<'a> LengthWalk<'a> {
+    fn new(body: &'a [u8]) -> Self {
+        Self { rest: Some(body) }
+    }
+
+    fn fixed(mut self, n: usize) -> Self {
+        self.rest = self.rest.and_then(|r| r.get(n..));
+        self
+    }
+
+    /// A u32 length, then that many bytes (MCAP strings and byte arrays).
+    fn bytes_u32(mut self) -> Self {
+        self.rest = self.rest.and_then(|r| {
+            let n = u32::from_le_bytes(r.get(..4)?.try_into().ok()?) as usize;
+            r.get(4..)?.get(n..)
+        });
+        self
+    }
+
+    fn string(self) -> Self {
+        self.bytes_u32()
+    }
+
+    /// A u32 byte length, then string keys and values filling exactly that many bytes.
+    fn string_map(mut self) -> Self {
+        self.rest = self.rest.and_then(|r| {
+            let n = u32::from_le_bytes(r.get(..4)?.try_into().ok()?) as usize;
+            let (mut map, after) = (r.get(4..)?.get(..n)?, r.get(4 + n..)?);
+            while !map.is_empty() {
+                map = LengthWalk::new(map).string().string().rest?;
+            }
+            Some(after)
+        });
+        self
+    }
+
+    fn ok(&self) -> bool {
+        self.rest.is_some()
+    }
+}
+
 /// Schemas and channels seen so far (they come before the messages that use them).
 #[derive(Default)]
 struct Channels {
@@ -400,6 +446,31 @@ impl Channels {
         summary: &mut ReadSummary,
         on_message: &mut impl FnMut(&ChannelInfo, u64, &[u8]) -> Result<(), BagError>,
     ) -> Result<Handled, BagError> {
+        // Only the records used below are parsed; mcap's parser reserves a string's claimed
+        // length before reading it, so their length prefixes are checked against the record
+        // first (a 7 kB bag once asked for 1.9 GB).
+        let lengths_fit = match opcode {
+            op::SCHEMA => LengthWalk::new(body)
+                .fixed(2)
+                .string()
+                .string()
+                .bytes_u32()
+                .ok(),
+            op::CHANNEL => LengthWalk::new(body)
+                .fixed(4)
+                .string()
+                .string()
+                .string_map()
+                .ok(),
+            op::METADATA => LengthWalk::new(body).string().string_map().ok(),
+            op::MESSAGE | op::FOOTER => true,
+            _ => return Ok(Handled::Ok),
+        };
+        if !lengths_fit {
+            return Ok(Handled::Unparseable(
+                "a length field runs past the end of the record".into(),
+            ));
+        }
         let record = match mcap::parse_record(opcode, body) {
             Ok(r) => r,
             Err(e) => return Ok(Handled::Unparseable(e.to_string())),
