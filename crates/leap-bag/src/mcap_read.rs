@@ -116,6 +116,7 @@ impl<R: Read + Seek> File<'_, R> {
 /// The records inside one chunk record (`opcode`, body), all or nothing: mcap's linear reader
 /// checks the CRC before decompressing and parsing.
 fn chunk_records(record: &[u8]) -> Result<Vec<(u8, Vec<u8>)>, String> {
+    uncompressed_records_tile(record)?;
     let mut reader = LinearReader::new_with_options(
         LinearReaderOptions::default()
             .with_skip_start_magic(true)
@@ -142,6 +143,51 @@ fn chunk_records(record: &[u8]) -> Result<Vec<(u8, Vec<u8>)>, String> {
         }
     }
     Ok(out)
+}
+
+/// For an uncompressed chunk, checks that its inner records exactly fill its records section.
+/// mcap's reader trusts an inner record's length and underflows its remaining-bytes count when
+/// one runs past the section (an overflow panic in debug builds, a wrapped count in release).
+fn uncompressed_records_tile(record: &[u8]) -> Result<(), String> {
+    let body = record.get(RECORD_HEADER as usize..).unwrap_or_default();
+    let Some(clen) = body.get(CHUNK_FIXED..CHUNK_FIXED + 4) else {
+        return Ok(()); // too short for a chunk: mcap reports it
+    };
+    let clen = u32::from_le_bytes(clen.try_into().expect("4 bytes")) as usize;
+    let comp_at = CHUNK_FIXED + 4;
+    if body.get(comp_at..comp_at.saturating_add(clen)) != Some(b"".as_slice()) {
+        return Ok(()); // compressed (or malformed): mcap checks it
+    }
+    let Some(rl) = body.get(comp_at..comp_at + 8) else {
+        return Ok(());
+    };
+    let records_len = u64::from_le_bytes(rl.try_into().expect("8 bytes"));
+    let records = &body[comp_at + 8..];
+    if records_len > records.len() as u64 {
+        return Err(format!(
+            "records section of {records_len} bytes, the chunk holds {}",
+            records.len()
+        ));
+    }
+    let records = &records[..records_len as usize];
+    let mut at = 0usize;
+    while at < records.len() {
+        let Some(len) = records.get(at + 1..at + 9) else {
+            return Err(format!(
+                "inner record header at byte {at} runs past the chunk's records"
+            ));
+        };
+        let len = u64::from_le_bytes(len.try_into().expect("8 bytes"));
+        match (at as u64 + RECORD_HEADER).checked_add(len) {
+            Some(end) if end <= records.len() as u64 => at = end as usize,
+            _ => {
+                return Err(format!(
+                    "inner record at byte {at} claims {len} bytes, past the chunk's records"
+                ))
+            }
+        }
+    }
+    Ok(())
 }
 
 /// Whether `body` starts like a chunk's body of `len` bytes: a known compression and a records
