@@ -116,7 +116,7 @@ impl<R: Read + Seek> File<'_, R> {
 /// The records inside one chunk record (`opcode`, body), all or nothing: mcap's linear reader
 /// checks the CRC before decompressing and parsing.
 fn chunk_records(record: &[u8]) -> Result<Vec<(u8, Vec<u8>)>, String> {
-    uncompressed_records_tile(record)?;
+    chunk_sizes_plausible(record)?;
     let mut reader = LinearReader::new_with_options(
         LinearReaderOptions::default()
             .with_skip_start_magic(true)
@@ -145,18 +145,38 @@ fn chunk_records(record: &[u8]) -> Result<Vec<(u8, Vec<u8>)>, String> {
     Ok(out)
 }
 
-/// For an uncompressed chunk, checks that its inner records exactly fill its records section.
+/// Largest expansion accepted for a compressed chunk, beyond [`CHUNK_UNCOMPRESSED_FLOOR`].
+const MAX_CHUNK_EXPANSION: u64 = 1000;
+/// Any chunk may declare up to this many uncompressed bytes.
+const CHUNK_UNCOMPRESSED_FLOOR: u64 = 8 << 20;
+
+/// Checks the sizes mcap's reader would trust: a compressed chunk's declared uncompressed size,
+/// and that an uncompressed chunk's inner records exactly fill its records section.
 /// mcap's reader trusts an inner record's length and underflows its remaining-bytes count when
 /// one runs past the section (an overflow panic in debug builds, a wrapped count in release).
-fn uncompressed_records_tile(record: &[u8]) -> Result<(), String> {
+fn chunk_sizes_plausible(record: &[u8]) -> Result<(), String> {
     let body = record.get(RECORD_HEADER as usize..).unwrap_or_default();
     let Some(clen) = body.get(CHUNK_FIXED..CHUNK_FIXED + 4) else {
         return Ok(()); // too short for a chunk: mcap reports it
     };
     let clen = u32::from_le_bytes(clen.try_into().expect("4 bytes")) as usize;
     let comp_at = CHUNK_FIXED + 4;
-    if body.get(comp_at..comp_at.saturating_add(clen)) != Some(b"".as_slice()) {
-        return Ok(()); // compressed (or malformed): mcap checks it
+    if clen > 0 {
+        // Compressed: mcap reserves the declared uncompressed size before decompressing, so a
+        // corrupt size field must not be taken at its word. Real chunks are a few MiB and
+        // compress far less than 1000x.
+        let usize_field = u64::from_le_bytes(body[16..24].try_into().expect("8 bytes"));
+        let compressed = (body.len() as u64).saturating_sub((comp_at + clen + 8) as u64);
+        let limit = MAX_CHUNK_EXPANSION
+            .saturating_mul(compressed)
+            .max(CHUNK_UNCOMPRESSED_FLOOR);
+        if usize_field > limit {
+            return Err(format!(
+                "chunk claims {usize_field} uncompressed bytes from {compressed} compressed \
+                 (more than {MAX_CHUNK_EXPANSION}x and {CHUNK_UNCOMPRESSED_FLOOR} bytes)"
+            ));
+        }
+        return Ok(());
     }
     let Some(rl) = body.get(comp_at..comp_at + 8) else {
         return Ok(());

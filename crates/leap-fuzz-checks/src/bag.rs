@@ -54,9 +54,10 @@ fn configs() -> &'static [TopicsConfig] {
 }
 
 /// An import may hold the bag's messages decoded and aligned (a few times the
-/// bag), plus mcap's chunk buffers.
+/// bag), plus mcap's chunk buffers: a zstd chunk may declare up to 8 MiB, or
+/// 1000 times its compressed size (leap-bag's mcap_read limits).
 fn import_limit(len: usize) -> usize {
-    (16 << 20) + 64 * len
+    (16 << 20) + 1024 * len
 }
 
 fn import(data: &[u8], cfg: &TopicsConfig, name: &str) -> Option<ImportedBag> {
