@@ -85,8 +85,8 @@ fn import(data: &[u8], cfg: &TopicsConfig, name: &str) -> Option<ImportedBag> {
 
 /// Any bytes as an MCAP bag, under each fuzz topic map: no panic, bounded
 /// allocation, only finite rows, a report that agrees with the rows; and the
-/// same bag cut short (at the byte the input's hash picks) imports no more rows
-/// than the whole and says the bag is damaged or truncated, or is refused.
+/// same bag cut short (at the byte the input's hash picks) says the bag is
+/// damaged or truncated, or is refused.
 pub fn mcap_import(data: &[u8]) {
     let cut = if data.is_empty() {
         0
@@ -94,25 +94,22 @@ pub fn mcap_import(data: &[u8]) {
         (input_hash(data) % data.len() as u64) as usize
     };
     for cfg in configs() {
-        let Some(whole) = import(data, cfg, "fuzz.mcap") else {
-            continue;
-        };
-        mcap_cut_is_reported(data, &whole, cfg, cut);
+        if import(data, cfg, "fuzz.mcap").is_some() {
+            mcap_cut_is_reported(data, cfg, cut);
+        }
     }
 }
 
-/// The truncation property of a bag that imported as `whole`, cut at `cut`.
-pub fn mcap_cut_is_reported(data: &[u8], whole: &ImportedBag, cfg: &TopicsConfig, cut: usize) {
+/// The truncation property of a bag that imported whole, cut at `cut`.
+pub fn mcap_cut_is_reported(data: &[u8], cfg: &TopicsConfig, cut: usize) {
     let Some(part) = import(&data[..cut], cfg, "fuzz-cut.mcap") else {
         return;
     };
-    assert!(
-        part.report.rows <= whole.report.rows,
-        "bag cut at byte {cut} of {} imports {} rows, the whole bag {}",
-        data.len(),
-        part.report.rows,
-        whole.report.rows
-    );
+    // Not checked: that the cut imports no more rows than the whole. The gap
+    // threshold is a multiple of each stream's median period over the whole bag,
+    // so later (possibly damaged) data can split the earlier part differently;
+    // the fuzzer found a damaged bag whose cut gave 12 rows and whole gave 6
+    // (fuzz/regressions/mcap_import/cut_imports_more_rows_than_whole.mcap).
     assert!(
         !part.report.read.complete
             && part

@@ -140,7 +140,7 @@ fn cuts_of_the_seed_bags_import_what_precedes_with_a_warning() {
         // there once imported as complete, without a warning).
         let tail = bytes.len().saturating_sub(40)..bytes.len();
         for cut in (0..bytes.len()).step_by(step).chain(tail) {
-            leap_fuzz_checks::bag::mcap_cut_is_reported(&bytes, &whole, &cfg, cut);
+            leap_fuzz_checks::bag::mcap_cut_is_reported(&bytes, &cfg, cut);
             if leap_bag::import_bag_bytes(&bytes[..cut], &f, &cfg).is_ok_and(|b| b.report.rows > 0)
             {
                 recovered += 1;
