@@ -82,14 +82,15 @@ impl ReadSummary {
     }
 }
 
-/// Random access to the file with the I/O error already naming it.
-struct File<'p> {
+/// Random access to the file (or the bytes standing in for it) with the I/O error already
+/// naming it.
+struct File<'p, R> {
     path: &'p Path,
-    f: std::fs::File,
+    f: R,
     len: u64,
 }
 
-impl File<'_> {
+impl<R: Read + Seek> File<'_, R> {
     fn io(&self, e: std::io::Error) -> BagError {
         BagError::Io {
             path: self.path.to_path_buf(),
@@ -115,6 +116,7 @@ impl File<'_> {
 /// The records inside one chunk record (`opcode`, body), all or nothing: mcap's linear reader
 /// checks the CRC before decompressing and parsing.
 fn chunk_records(record: &[u8]) -> Result<Vec<(u8, Vec<u8>)>, String> {
+    chunk_sizes_plausible(record)?;
     let mut reader = LinearReader::new_with_options(
         LinearReaderOptions::default()
             .with_skip_start_magic(true)
@@ -126,9 +128,10 @@ fn chunk_records(record: &[u8]) -> Result<Vec<(u8, Vec<u8>)>, String> {
     let mut out = Vec::new();
     while let Some(event) = reader.next_event() {
         match event.map_err(|e| e.to_string())? {
-            LinearReadEvent::ReadRequest(n) => {
+            LinearReadEvent::ReadRequest(_) => {
                 if fed {
-                    let _ = reader.insert(n);
+                    // End of the record: say EOF without reserving the bytes asked for (a
+                    // corrupt inner length asked for up to the 1 GiB record limit).
                     reader.notify_read(0);
                 } else {
                     reader.insert(record.len()).copy_from_slice(record);
@@ -140,6 +143,71 @@ fn chunk_records(record: &[u8]) -> Result<Vec<(u8, Vec<u8>)>, String> {
         }
     }
     Ok(out)
+}
+
+/// Largest expansion accepted for a compressed chunk, beyond [`CHUNK_UNCOMPRESSED_FLOOR`].
+const MAX_CHUNK_EXPANSION: u64 = 1000;
+/// Any chunk may declare up to this many uncompressed bytes.
+const CHUNK_UNCOMPRESSED_FLOOR: u64 = 8 << 20;
+
+/// Checks the sizes mcap's reader would trust: a compressed chunk's declared uncompressed size,
+/// and that an uncompressed chunk's inner records exactly fill its records section.
+/// mcap's reader trusts an inner record's length and underflows its remaining-bytes count when
+/// one runs past the section (an overflow panic in debug builds, a wrapped count in release).
+fn chunk_sizes_plausible(record: &[u8]) -> Result<(), String> {
+    let body = record.get(RECORD_HEADER as usize..).unwrap_or_default();
+    let Some(clen) = body.get(CHUNK_FIXED..CHUNK_FIXED + 4) else {
+        return Ok(()); // too short for a chunk: mcap reports it
+    };
+    let clen = u32::from_le_bytes(clen.try_into().expect("4 bytes")) as usize;
+    let comp_at = CHUNK_FIXED + 4;
+    if clen > 0 {
+        // Compressed: mcap reserves the declared uncompressed size before decompressing, so a
+        // corrupt size field must not be taken at its word. Real chunks are a few MiB and
+        // compress far less than 1000x.
+        let usize_field = u64::from_le_bytes(body[16..24].try_into().expect("8 bytes"));
+        let compressed = (body.len() as u64).saturating_sub((comp_at + clen + 8) as u64);
+        let limit = MAX_CHUNK_EXPANSION
+            .saturating_mul(compressed)
+            .max(CHUNK_UNCOMPRESSED_FLOOR);
+        if usize_field > limit {
+            return Err(format!(
+                "chunk claims {usize_field} uncompressed bytes from {compressed} compressed \
+                 (more than {MAX_CHUNK_EXPANSION}x and {CHUNK_UNCOMPRESSED_FLOOR} bytes)"
+            ));
+        }
+        return Ok(());
+    }
+    let Some(rl) = body.get(comp_at..comp_at + 8) else {
+        return Ok(());
+    };
+    let records_len = u64::from_le_bytes(rl.try_into().expect("8 bytes"));
+    let records = &body[comp_at + 8..];
+    if records_len > records.len() as u64 {
+        return Err(format!(
+            "records section of {records_len} bytes, the chunk holds {}",
+            records.len()
+        ));
+    }
+    let records = &records[..records_len as usize];
+    let mut at = 0usize;
+    while at < records.len() {
+        let Some(len) = records.get(at + 1..at + 9) else {
+            return Err(format!(
+                "inner record header at byte {at} runs past the chunk's records"
+            ));
+        };
+        let len = u64::from_le_bytes(len.try_into().expect("8 bytes"));
+        match (at as u64 + RECORD_HEADER).checked_add(len) {
+            Some(end) if end <= records.len() as u64 => at = end as usize,
+            _ => {
+                return Err(format!(
+                    "inner record at byte {at} claims {len} bytes, past the chunk's records"
+                ))
+            }
+        }
+    }
+    Ok(())
 }
 
 /// Whether `body` starts like a chunk's body of `len` bytes: a known compression and a records
@@ -165,7 +233,7 @@ fn plausible_chunk(body_head: &[u8], len: u64, require_crc: bool) -> bool {
 }
 
 /// Offset of the next chunk at or after `from` that parses and passes its (nonzero) CRC.
-fn resync(file: &mut File<'_>, from: u64) -> Result<Option<u64>, BagError> {
+fn resync<R: Read + Seek>(file: &mut File<'_, R>, from: u64) -> Result<Option<u64>, BagError> {
     const BLOCK: u64 = 1 << 20;
     let mut base = from;
     while base + RECORD_HEADER < file.len {
@@ -200,7 +268,7 @@ fn resync(file: &mut File<'_>, from: u64) -> Result<Option<u64>, BagError> {
 /// log time (ns) and payload. An error from `on_message` aborts the read and is returned.
 pub fn read_messages(
     path: &Path,
-    mut on_message: impl FnMut(&ChannelInfo, u64, &[u8]) -> Result<(), BagError>,
+    on_message: impl FnMut(&ChannelInfo, u64, &[u8]) -> Result<(), BagError>,
 ) -> Result<ReadSummary, BagError> {
     let io_err = |e| BagError::Io {
         path: path.to_path_buf(),
@@ -208,6 +276,30 @@ pub fn read_messages(
     };
     let f = std::fs::File::open(path).map_err(io_err)?;
     let file_bytes = f.metadata().map_err(io_err)?.len();
+    read_messages_from(f, file_bytes, path, on_message)
+}
+
+/// [`read_messages`] over a bag already in memory (a fuzzer's input, a download); `path` only
+/// names the bag in errors and reports.
+pub fn read_messages_from_bytes(
+    bytes: &[u8],
+    path: &Path,
+    on_message: impl FnMut(&ChannelInfo, u64, &[u8]) -> Result<(), BagError>,
+) -> Result<ReadSummary, BagError> {
+    read_messages_from(
+        std::io::Cursor::new(bytes),
+        bytes.len() as u64,
+        path,
+        on_message,
+    )
+}
+
+fn read_messages_from<R: Read + Seek>(
+    f: R,
+    file_bytes: u64,
+    path: &Path,
+    mut on_message: impl FnMut(&ChannelInfo, u64, &[u8]) -> Result<(), BagError>,
+) -> Result<ReadSummary, BagError> {
     let mut file = File {
         path,
         f,
@@ -324,6 +416,19 @@ pub fn read_messages(
             }
         }
     }
+    if saw_footer {
+        // The footer is not the end: the closing magic follows it. Without it the file was cut
+        // in its last bytes (every record is in, but a copy is incomplete and `complete` must
+        // not claim otherwise).
+        let tail = file.read_at(at, 8)?;
+        if tail.as_slice() != MAGIC {
+            summary.stopped_by = Some(format!(
+                "file ends without the closing MCAP magic after the footer (byte {at}; {} of its \
+                 8 bytes present, cut short?)",
+                tail.len()
+            ));
+        }
+    }
     summary.complete = saw_footer && summary.stopped_by.is_none() && summary.skipped.is_empty();
     if !saw_footer && summary.stopped_by.is_none() {
         summary.stopped_by = Some("file ends without an MCAP footer".into());
@@ -346,6 +451,52 @@ enum Handled {
     Unparseable(String),
 }
 
+/// Walks the length-prefixed fields of a record body, checking that each fits in what is left.
+struct LengthWalk<'a> {
+    rest: Option<&'a [u8]>,
+}
+
+impl<'a> LengthWalk<'a> {
+    fn new(body: &'a [u8]) -> Self {
+        Self { rest: Some(body) }
+    }
+
+    fn fixed(mut self, n: usize) -> Self {
+        self.rest = self.rest.and_then(|r| r.get(n..));
+        self
+    }
+
+    /// A u32 length, then that many bytes (MCAP strings and byte arrays).
+    fn bytes_u32(mut self) -> Self {
+        self.rest = self.rest.and_then(|r| {
+            let n = u32::from_le_bytes(r.get(..4)?.try_into().ok()?) as usize;
+            r.get(4..)?.get(n..)
+        });
+        self
+    }
+
+    fn string(self) -> Self {
+        self.bytes_u32()
+    }
+
+    /// A u32 byte length, then string keys and values filling exactly that many bytes.
+    fn string_map(mut self) -> Self {
+        self.rest = self.rest.and_then(|r| {
+            let n = u32::from_le_bytes(r.get(..4)?.try_into().ok()?) as usize;
+            let (mut map, after) = (r.get(4..)?.get(..n)?, r.get(4 + n..)?);
+            while !map.is_empty() {
+                map = LengthWalk::new(map).string().string().rest?;
+            }
+            Some(after)
+        });
+        self
+    }
+
+    fn ok(&self) -> bool {
+        self.rest.is_some()
+    }
+}
+
 /// Schemas and channels seen so far (they come before the messages that use them).
 #[derive(Default)]
 struct Channels {
@@ -361,6 +512,31 @@ impl Channels {
         summary: &mut ReadSummary,
         on_message: &mut impl FnMut(&ChannelInfo, u64, &[u8]) -> Result<(), BagError>,
     ) -> Result<Handled, BagError> {
+        // Only the records used below are parsed; mcap's parser reserves a string's claimed
+        // length before reading it, so their length prefixes are checked against the record
+        // first (a 7 kB bag once asked for 1.9 GB).
+        let lengths_fit = match opcode {
+            op::SCHEMA => LengthWalk::new(body)
+                .fixed(2)
+                .string()
+                .string()
+                .bytes_u32()
+                .ok(),
+            op::CHANNEL => LengthWalk::new(body)
+                .fixed(4)
+                .string()
+                .string()
+                .string_map()
+                .ok(),
+            op::METADATA => LengthWalk::new(body).string().string_map().ok(),
+            op::MESSAGE | op::FOOTER => true,
+            _ => return Ok(Handled::Ok),
+        };
+        if !lengths_fit {
+            return Ok(Handled::Unparseable(
+                "a length field runs past the end of the record".into(),
+            ));
+        }
         let record = match mcap::parse_record(opcode, body) {
             Ok(r) => r,
             Err(e) => return Ok(Handled::Unparseable(e.to_string())),
