@@ -45,8 +45,11 @@ def test_reference_script_reproduces_leap_predict(cli, trained):
     scale = np.einsum("kc,knc->nc", np.abs(w), np.abs(m.members(poses).astype(np.float64)))
     err = np.abs(got - want)
     assert np.all(err <= 8 * np.finfo(np.float32).eps * scale + 1e-12), (err / scale).max()
-    # And where the weights do not amplify, plain relative agreement.
-    np.testing.assert_allclose(got[:, 3:5], want[:, 3:5], rtol=1e-4, atol=1e-9)
+    # And where the weights do not amplify (sum_i |a_ic| |m_ic| within 4x the
+    # result), plain relative agreement.
+    plain = scale <= 4 * np.abs(want)
+    assert plain.sum() >= want.size // 4, f"only {plain.sum()} of {want.size} values unamplified"
+    np.testing.assert_allclose(got[plain], want[plain], rtol=1e-4, atol=1e-9)
 
 
 def test_reference_members_are_not_all_alike(trained):
