@@ -17,10 +17,24 @@ use clap::Parser;
 use cli::{Command, SimCommand};
 
 fn main() {
+    default_sigpipe();
     let args = cli::Cli::parse();
     if let Err(e) = run(args) {
         eprintln!("error: {}", error_chain(&e));
         std::process::exit(1);
+    }
+}
+
+/// Rust ignores SIGPIPE, so printing into a closed pipe (`leap sim characterize |
+/// head`) makes `println!` panic; restoring the default ends the process quietly,
+/// as every Unix tool does. Output files are unaffected (they are written to a
+/// temporary file and renamed, never to stdout).
+fn default_sigpipe() {
+    #[cfg(unix)]
+    // SAFETY: called first thing in main, before any thread exists; SIG_DFL is a
+    // valid disposition for SIGPIPE.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
     }
 }
 

@@ -794,3 +794,33 @@ fn demo_wrist_diagnostics_section() {
     assert_eq!(tp["error_matrix"].as_array().unwrap().len(), n);
     assert!(tp["mean_error_reduction"].as_f64().unwrap().is_finite());
 }
+
+/// `leap sim characterize | head`: a reader that goes away ends `leap` by SIGPIPE,
+/// quietly, not with a panic about a broken pipe.
+#[cfg(unix)]
+#[test]
+fn a_closed_stdout_pipe_ends_quietly() {
+    use std::os::unix::process::ExitStatusExt;
+    use std::process::{Command, Stdio};
+    let mut child = Command::new(env!("CARGO_BIN_EXE_leap"))
+        .args(["sim", "characterize"])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Close the read end before `leap` has printed anything (it computes first).
+    drop(child.stdout.take());
+    let out = child.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    assert_eq!(
+        out.status.signal(),
+        Some(libc_sigpipe()),
+        "{:?}",
+        out.status
+    );
+}
+
+fn libc_sigpipe() -> i32 {
+    13 // SIGPIPE on Linux and the BSDs
+}
