@@ -130,6 +130,81 @@ fn initial_weights(
 /// Servo samples kept per actuator to pick the one in force at a pose's stamp.
 const SERVO_HISTORY: usize = 64;
 
+/// A running ROS 2 node: the participant, the node (its spinner on its own
+/// thread) and the QoS of the inputs and of the outputs. Shared by the
+/// single-HSA and the wrist mode.
+pub(crate) struct StartedNode {
+    pub context: Context,
+    pub node: ros2_client::Node,
+    /// rclcpp's sensor-data profile at `qos_depth` (inputs).
+    pub sensor: QosProfile,
+    /// `output_qos` at `qos_depth` (wrench outputs).
+    pub output_qos: QosProfile,
+}
+
+pub(crate) fn start_node(config: &NodeConfig) -> Result<StartedNode, NodeError> {
+    let context = make_context(config.domain_id, config.localhost_only)?;
+    let node_name = NodeName::new(&config.namespace, &config.node_name).map_err(|e| {
+        NodeError::ros(
+            format!("node name '{}' in '{}'", config.node_name, config.namespace),
+            format!("{e:?}"),
+        )
+    })?;
+    let mut node = context
+        .new_node(node_name, NodeOptions::new().enable_rosout(true))
+        .map_err(|e| NodeError::ros("ROS 2 node", format!("{e:?}")))?;
+    let spinner = node
+        .spinner()
+        .map_err(|e| NodeError::ros("node spinner", format!("{e:?}")))?;
+    std::thread::Builder::new()
+        .name("leap-ros2-spinner".into())
+        .spawn(move || {
+            if let Err(e) = futures::executor::block_on(spinner.spin()) {
+                warn!("ROS 2 spinner stopped: {e:?}");
+            }
+        })
+        .map_err(|e| NodeError::ros("spinner thread", e))?;
+    let depth = config.qos_depth;
+    let sensor = sensor_qos(depth);
+    let output_qos = match config.output_qos {
+        crate::config::OutputQos::Reliable => reliable_qos(depth),
+        crate::config::OutputQos::SensorData => sensor.clone(),
+    };
+    Ok(StartedNode {
+        context,
+        node,
+        sensor,
+        output_qos,
+    })
+}
+
+/// The fully qualified ROS name of a topic or service of the configuration.
+pub(crate) fn resolve_name(config: &NodeConfig, name: &str) -> Result<String, NodeError> {
+    config
+        .resolve(name)
+        .map_err(|e| NodeError::ros(format!("name '{name}'"), e))
+}
+
+/// A topic under the DDS name of its fully qualified ROS name (names.rs), not
+/// through ros2-client's Name, which doubles the slash of a relative name in the
+/// root namespace.
+pub(crate) fn create_topic(
+    context: &Context,
+    config: &NodeConfig,
+    name: &str,
+    ros_type: &str,
+    qos: &QosProfile,
+) -> Result<ros2_client::dds::rustdds::Topic, NodeError> {
+    let fq = resolve_name(config, name)?;
+    let dds = names::topic_dds_name(&fq);
+    let ty = names::message_type_name(ros_type)
+        .map_err(|e| NodeError::ros(format!("topic '{fq}'"), e))?;
+    info!(ros_name = %fq, dds_topic = %dds, dds_type = %ty.dds_msg_type(), "topic");
+    context
+        .create_topic(dds, ty, qos)
+        .map_err(|e| NodeError::ros(format!("topic '{fq}'"), format!("{e:?}")))
+}
+
 /// Seconds to whole nanoseconds, so a zero offset leaves a stamp bit for bit.
 pub(crate) fn offset_ns(s: f64) -> i64 {
     (s * 1e9).round() as i64
@@ -277,53 +352,16 @@ pub fn run_model_node(
         }
     }
 
-    let context = make_context(config.domain_id, config.localhost_only)?;
-    let node_name = NodeName::new(&config.namespace, &config.node_name).map_err(|e| {
-        NodeError::ros(
-            format!("node name '{}' in '{}'", config.node_name, config.namespace),
-            format!("{e:?}"),
-        )
-    })?;
-    let mut node = context
-        .new_node(node_name, NodeOptions::new().enable_rosout(true))
-        .map_err(|e| NodeError::ros("ROS 2 node", format!("{e:?}")))?;
-    let spinner = node
-        .spinner()
-        .map_err(|e| NodeError::ros("node spinner", format!("{e:?}")))?;
-    std::thread::Builder::new()
-        .name("leap-ros2-spinner".into())
-        .spawn(move || {
-            if let Err(e) = futures::executor::block_on(spinner.spin()) {
-                warn!("ROS 2 spinner stopped: {e:?}");
-            }
-        })
-        .map_err(|e| NodeError::ros("spinner thread", e))?;
-
-    let depth = config.qos_depth;
-    let sensor = sensor_qos(depth);
-    let output_qos = match config.output_qos {
-        crate::config::OutputQos::Reliable => reliable_qos(depth),
-        crate::config::OutputQos::SensorData => sensor.clone(),
-    };
-    let resolve = |t: &str| {
-        config
-            .resolve(t)
-            .map_err(|e| NodeError::ros(format!("name '{t}'"), e))
-    };
-    // Topics are created under the DDS name of their fully qualified ROS name
-    // (names.rs), not through ros2-client's Name, which doubles the slash of a
-    // relative name in the root namespace.
+    let StartedNode {
+        context,
+        mut node,
+        sensor,
+        output_qos,
+    } = start_node(&config)?;
     macro_rules! topic {
-        ($t:expr, $ty:expr, $qos:expr) => {{
-            let fq = resolve($t)?;
-            let dds = names::topic_dds_name(&fq);
-            let ty = names::message_type_name($ty)
-                .map_err(|e| NodeError::ros(format!("topic '{fq}'"), e))?;
-            info!(ros_name = %fq, dds_topic = %dds, dds_type = %ty.dds_msg_type(), "topic");
-            context
-                .create_topic(dds, ty, $qos)
-                .map_err(|e| NodeError::ros(format!("topic '{fq}'"), format!("{e:?}")))?
-        }};
+        ($t:expr, $ty:expr, $qos:expr) => {
+            create_topic(&context, &config, $t, $ty, $qos)?
+        };
     }
     macro_rules! sub {
         ($ty:ty, $topic:expr, $qos:expr) => {
@@ -412,7 +450,7 @@ pub fn run_model_node(
         Some(s) => {
             // rclcpp's services default QoS: reliable, volatile, keep last 10.
             let q = reliable_qos(10);
-            let fq = resolve(s)?;
+            let fq = resolve_name(&config, s)?;
             let n = names::absolute_client_name(&fq)
                 .map_err(|e| NodeError::ros(format!("service '{fq}'"), e))?;
             let ty = names::service_type_name(type_names::TRIGGER)

@@ -33,7 +33,9 @@ use crate::msgs::{
     WrenchStamped,
 };
 use crate::names;
-use crate::node::{make_context, offset_ns, reliable_qos, sensor_qos, NodeSummary, TICK};
+use crate::node::{
+    create_topic, offset_ns, reliable_qos, resolve_name, start_node, NodeSummary, StartedNode, TICK,
+};
 use crate::tf::{strip_frame, TfTree};
 use crate::window::nearest_within;
 use futures::channel::mpsc;
@@ -48,7 +50,7 @@ use leap_method::{AdaptConfig, LeapError, LeapModel, Pose, Wrench};
 use nalgebra::Vector3;
 use ros2_client::dds::{Publisher, Server, ServiceMapping};
 use ros2_client::qos::Durability;
-use ros2_client::{NodeName, NodeOptions, RmwRequestId};
+use ros2_client::RmwRequestId;
 use serde_json::json;
 use std::collections::VecDeque;
 use std::path::{Path, PathBuf};
@@ -399,50 +401,16 @@ pub(crate) fn run_wrist_node(
     };
     let mut predictor = WristPredictor::new(mech.clone(), model.clone(), weights)?;
 
-    let context = make_context(config.domain_id, config.localhost_only)?;
-    let node_name = NodeName::new(&config.namespace, &config.node_name).map_err(|e| {
-        NodeError::ros(
-            format!("node name '{}' in '{}'", config.node_name, config.namespace),
-            format!("{e:?}"),
-        )
-    })?;
-    let mut node = context
-        .new_node(node_name, NodeOptions::new().enable_rosout(true))
-        .map_err(|e| NodeError::ros("ROS 2 node", format!("{e:?}")))?;
-    let spinner = node
-        .spinner()
-        .map_err(|e| NodeError::ros("node spinner", format!("{e:?}")))?;
-    std::thread::Builder::new()
-        .name("leap-ros2-spinner".into())
-        .spawn(move || {
-            if let Err(e) = futures::executor::block_on(spinner.spin()) {
-                warn!("ROS 2 spinner stopped: {e:?}");
-            }
-        })
-        .map_err(|e| NodeError::ros("spinner thread", e))?;
-
-    let depth = config.qos_depth;
-    let sensor = sensor_qos(depth);
-    let output_qos = match config.output_qos {
-        crate::config::OutputQos::Reliable => reliable_qos(depth),
-        crate::config::OutputQos::SensorData => sensor.clone(),
-    };
-    let resolve = |t: &str| {
-        config
-            .resolve(t)
-            .map_err(|e| NodeError::ros(format!("name '{t}'"), e))
-    };
+    let StartedNode {
+        context,
+        mut node,
+        sensor,
+        output_qos,
+    } = start_node(config)?;
     macro_rules! topic {
-        ($t:expr, $ty:expr, $qos:expr) => {{
-            let fq = resolve($t)?;
-            let dds = names::topic_dds_name(&fq);
-            let ty = names::message_type_name($ty)
-                .map_err(|e| NodeError::ros(format!("topic '{fq}'"), e))?;
-            info!(ros_name = %fq, dds_topic = %dds, dds_type = %ty.dds_msg_type(), "topic");
-            context
-                .create_topic(dds, ty, $qos)
-                .map_err(|e| NodeError::ros(format!("topic '{fq}'"), format!("{e:?}")))?
-        }};
+        ($t:expr, $ty:expr, $qos:expr) => {
+            create_topic(&context, &config, $t, $ty, $qos)?
+        };
     }
     macro_rules! sub {
         ($ty:ty, $topic:expr, $qos:expr) => {
@@ -512,7 +480,7 @@ pub(crate) fn run_wrist_node(
     let mut servers: Vec<(Server<TriggerRequest, TriggerResponse>, WristReference)> = Vec::new();
     for (s, r) in &services {
         let q = reliable_qos(10);
-        let fq = resolve(s)?;
+        let fq = resolve_name(config, s)?;
         let n = names::absolute_client_name(&fq)
             .map_err(|e| NodeError::ros(format!("service '{fq}'"), e))?;
         let ty = names::service_type_name(type_names::TRIGGER)
