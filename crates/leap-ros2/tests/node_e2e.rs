@@ -10,6 +10,8 @@
 
 mod common;
 
+use common::peer::{self, topic};
+
 use leap_method::{AdaptedPredictor, EnsembleWeights, Pose, TrustedWeights, Wrench};
 use leap_ros2::frames::parts_from_pose;
 use leap_ros2::msgs::{
@@ -17,11 +19,11 @@ use leap_ros2::msgs::{
     WrenchStamped,
 };
 use leap_ros2::netns::{reexec_in_private_netns, Netns};
-use leap_ros2::{make_context, msgs, sensor_qos, uniform_weights};
+use leap_ros2::{msgs, sensor_qos, uniform_weights};
 use rand::SeedableRng;
 use ros2_client::dds::ServiceMapping;
-use ros2_client::qos::{History, QosProfile, WhenFull};
-use ros2_client::{Name, NodeName, NodeOptions};
+use ros2_client::qos::{History, QosProfile};
+use ros2_client::Name;
 use std::collections::BTreeMap;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
@@ -114,26 +116,10 @@ weights_out = "{}"
     let mut node_proc = KillOnDrop(child);
 
     // The test's own participant.
-    let ctx = make_context(0, true).unwrap();
-    let mut node = ctx
-        .new_node(
-            NodeName::new("/", "leap_e2e_tester").unwrap(),
-            NodeOptions::new(),
-        )
-        .unwrap();
+    let mut node = peer::tester("leap_e2e_tester");
     let sensor = sensor_qos(5);
-    let deep = QosProfile::subscription_default().history(History::KeepLast { depth: 2000 });
-    let reliable = QosProfile::publisher_default()
-        .reliability_reliable(WhenFull::DEFAULT)
-        .history(History::KeepLast { depth: 10 });
-    let topic = |node: &ros2_client::dds::Node, n: &str, ty: &str, q: &QosProfile| {
-        node.create_topic(
-            &Name::parse(n).unwrap(),
-            leap_ros2::names::message_type_name(ty).unwrap(),
-            q,
-        )
-        .unwrap()
-    };
+    let deep = peer::deep_qos();
+    let reliable = peer::reliable_qos();
     use leap_ros2::msgs::type_names as tn;
     let t_tf = topic(&node, "/tf", tn::TF_MESSAGE, &sensor);
     let t_ft = topic(&node, "/ft_sensor/wrench", tn::WRENCH_STAMPED, &sensor);

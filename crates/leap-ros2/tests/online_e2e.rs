@@ -6,14 +6,14 @@
 
 mod common;
 
+use common::peer::{self, topic};
+
 use leap_method::Pose;
 use leap_ros2::frames::parts_from_pose;
 use leap_ros2::msgs::{Header, TfMessage, Time, Transform, TransformStamped, WrenchStamped};
 use leap_ros2::netns::{reexec_in_private_netns, Netns};
-use leap_ros2::{make_context, msgs, sensor_qos};
+use leap_ros2::{msgs, sensor_qos};
 use rand::SeedableRng;
-use ros2_client::qos::{History, QosProfile, WhenFull};
-use ros2_client::{Name, NodeName, NodeOptions};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
@@ -101,26 +101,10 @@ weights_out = "{}"
     let _node_proc = KillOnDrop(child);
     let log = || std::fs::read_to_string(&log_path).unwrap_or_default();
 
-    let ctx = make_context(0, true).unwrap();
-    let mut node = ctx
-        .new_node(
-            NodeName::new("/", "leap_online_tester").unwrap(),
-            NodeOptions::new(),
-        )
-        .unwrap();
+    let mut node = peer::tester("leap_online_tester");
     let sensor = sensor_qos(5);
-    let deep = QosProfile::subscription_default().history(History::KeepLast { depth: 2000 });
-    let reliable = QosProfile::publisher_default()
-        .reliability_reliable(WhenFull::DEFAULT)
-        .history(History::KeepLast { depth: 10 });
-    let topic = |node: &ros2_client::dds::Node, n: &str, ty: &str, q: &QosProfile| {
-        node.create_topic(
-            &Name::parse(n).unwrap(),
-            leap_ros2::names::message_type_name(ty).unwrap(),
-            q,
-        )
-        .unwrap()
-    };
+    let deep = peer::deep_qos();
+    let reliable = peer::reliable_qos();
     use leap_ros2::msgs::type_names as tn;
     let t_tf = topic(&node, "/tf", tn::TF_MESSAGE, &sensor);
     let t_ft = topic(&node, "/ft_sensor/wrench", tn::WRENCH_STAMPED, &sensor);

@@ -17,6 +17,8 @@
 
 mod common;
 
+use common::peer::{self, topic};
+
 use common::wrist::{gravity_orientation, library_total, motion, payload, skewed_weights, JOINTS};
 
 use leap_mechanism::Mechanism;
@@ -30,11 +32,10 @@ use leap_ros2::msgs::{
 };
 use leap_ros2::netns::{reexec_in_private_netns, Netns};
 use leap_ros2::wrist::{solve_wrist_window, WristReference, WristSample};
-use leap_ros2::{make_context, msgs, run_model_node, sensor_qos, NodeConfig};
+use leap_ros2::{msgs, run_model_node, sensor_qos, NodeConfig};
 use nalgebra::{Isometry3, Vector3};
 use ros2_client::dds::ServiceMapping;
-use ros2_client::qos::{History, QosProfile, WhenFull};
-use ros2_client::{Name, NodeName, NodeOptions};
+use ros2_client::Name;
 use std::collections::BTreeMap;
 use std::path::Path;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -287,26 +288,10 @@ gravity_frame = "world"
         std::thread::spawn(move || run_model_node(cfg, model, None, stop))
     };
 
-    let ctx = make_context(0, true).unwrap();
-    let mut node = ctx
-        .new_node(
-            NodeName::new("/", "leap_wrist_tester").unwrap(),
-            NodeOptions::new(),
-        )
-        .unwrap();
+    let mut node = peer::tester("leap_wrist_tester");
     let sensor = sensor_qos(50);
-    let deep = QosProfile::subscription_default().history(History::KeepLast { depth: 2000 });
-    let reliable = QosProfile::publisher_default()
-        .reliability_reliable(WhenFull::DEFAULT)
-        .history(History::KeepLast { depth: 10 });
-    let topic = |node: &ros2_client::dds::Node, n: &str, ty: &str, q: &QosProfile| {
-        node.create_topic(
-            &Name::parse(n).unwrap(),
-            leap_ros2::names::message_type_name(ty).unwrap(),
-            q,
-        )
-        .unwrap()
-    };
+    let deep = peer::deep_qos();
+    let reliable = peer::reliable_qos();
     let t_tf = topic(&node, "/tf", tn::TF_MESSAGE, &sensor);
     let t_js = topic(&node, "/joint_states", tn::JOINT_STATE, &sensor);
     let t_ft = topic(&node, "/ft_sensor/wrench", tn::WRENCH_STAMPED, &sensor);

@@ -1,6 +1,7 @@
 //! Shared by the DDS test and benchmark: a tiny LEAP model bundle, trained in
 //! seconds on the synthetic problem of leap-method, so no simulator is needed.
 
+pub mod peer;
 pub mod wrist;
 
 use leap_method::synthetic::SyntheticProblem;
