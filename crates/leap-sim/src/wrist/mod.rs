@@ -23,7 +23,7 @@ pub use coverage::{input_coverage, CoverageReport};
 pub use motion::{HandLoadConfig, TeleopConfig};
 pub use record::{record_wrist, record_wrist_with_progress, WristRecordSpec, WristRecording};
 pub use rom::{range_of_motion, RangeOfMotionReport};
-pub use sensors::WristSensorConfig;
+pub use sensors::{CameraRigConfig, WristSensorConfig};
 pub use statics::{
     slot_handedness, Equilibrium, Payload, WristModel, WristSpec, STANDARD_GRAVITY_MPS2,
 };
