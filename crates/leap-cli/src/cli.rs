@@ -406,6 +406,21 @@ pub struct DemoArgs {
     /// again as the wrist study; see docs/wrist-leap.md).
     #[arg(long)]
     pub wrist_diagnostics: bool,
+    /// Use this trained model bundle (from `leap train` or `--save-model`) instead of
+    /// training one: the fast loop for studying the adaptation. The campaign is not
+    /// recorded, so the MLP-without-latent baseline is left out. The model should come
+    /// from the same --scale and --seed (its campaign's specimens are kept out of the
+    /// protocol by the plan, not by the bundle).
+    #[arg(long)]
+    pub model: Option<PathBuf>,
+    /// Also write the model trained by this run as a bundle here (for `--model`).
+    #[arg(long)]
+    pub save_model: Option<PathBuf>,
+    /// Single-HSA part: evaluate only the cases whose specimen name contains one of these
+    /// (comma-separated, e.g. `vc-VCA3-s2,hc-`); specimens and seeds stay those of the full
+    /// protocol. The diagnosis part is skipped.
+    #[arg(long, value_delimiter = ',')]
+    pub only: Vec<String>,
 }
 
 /// `--scale 0.05` or `--scale paper` (= 1.0).

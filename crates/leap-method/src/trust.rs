@@ -31,6 +31,20 @@
 //!   weights are per component: a window can carry the axial force and not the
 //!   bending torques.
 //!
+//! Two things keep the check honest on real windows (both found on a vertical cut
+//! whose weights ended 2.5x worse on the test recording while the check accepted them):
+//!
+//! * **Robust weighting.** A window can hold an episode that no weighting of the
+//!   members explains (there, 6 s of compression at a large twist where even the true
+//!   damage's latent is off by ~9 N): least squares bends the weights to it (their L1
+//!   norm went from 1 to 20-50) and they fail on other poses, and the same episode
+//!   dominates the summed held-out error, so it decides the verdict. The fit and the
+//!   check use Tukey-biweight sample weights from an iteratively reweighted solve
+//!   started at the weights in use.
+//! * **A gap around the held-out block** (hv-block cross-validation): the samples
+//!   within one autocorrelation time of the held-out block are left out of its fit,
+//!   since they are near copies of the held-out samples.
+//!
 //! Shrinking towards the previous weights (not towards the uniform ensemble) makes the
 //! candidate a Bayesian update of what is known: a large penalty means "the window
 //! says nothing new", which is exactly the weights in use.
@@ -81,6 +95,13 @@ pub struct GuardConfig {
     pub accept_margin: f64,
     /// Shrink towards the previous weights (default) or towards the uniform ensemble.
     pub shrink_to_previous: bool,
+    /// The held-out check leaves out, next to the held-out block, one autocorrelation
+    /// time of samples from the fit (hv-block cross-validation).
+    #[serde(default = "yes")]
+    pub heldout_gap: bool,
+    /// Fit and judge with biweight sample weights (see `robust_sample_weights`).
+    #[serde(default = "yes")]
+    pub robust: bool,
     /// Write the candidate weights even when the window is refused (the CLI's `--force`).
     pub force: bool,
 }
@@ -96,6 +117,8 @@ impl Default for GuardConfig {
             max_outside_fraction: 0.2,
             accept_margin: 0.02,
             shrink_to_previous: true,
+            heldout_gap: true,
+            robust: true,
             force: false,
         }
     }
@@ -200,6 +223,37 @@ pub struct ComponentPosterior {
     pub mean_member_var: f64,
     /// Integrated autocorrelation time of the residuals (samples).
     pub residual_autocorrelation_time: f64,
+    /// Quantile calibration of the bands: the 68.3% quantile of `|r| / sigma_model(x)`
+    /// over the window's held-out residuals. The reported std is `band_scale *
+    /// sigma_model(x)`, the half-width of the central 68.3% predictive interval. 1 in
+    /// files written before the calibration.
+    #[serde(default = "one")]
+    pub band_scale: f64,
+    /// Half-width of the central 95.4% interval over that of the 68.3% one, from the
+    /// same residuals: 2 for a Gaussian, more for the heavy-tailed errors of a real
+    /// window. The "2-sigma" band is `band_ratio_2 x std`.
+    #[serde(default = "two")]
+    pub band_ratio_2: f64,
+}
+
+fn yes() -> bool {
+    true
+}
+
+fn one() -> f64 {
+    1.0
+}
+
+fn two() -> f64 {
+    2.0
+}
+
+impl Posterior {
+    /// Per component, the 95.4% band's half-width over the std (see
+    /// [`ComponentPosterior::band_ratio_2`]).
+    pub fn band_ratio_2(&self) -> [f64; 6] {
+        std::array::from_fn(|c| self.components.get(c).map_or(2.0, |p| p.band_ratio_2))
+    }
 }
 
 /// Everything needed for a predictive standard deviation per component.
@@ -277,13 +331,16 @@ impl TrustedWeights {
                         || !(c.noise_var.is_finite() && c.noise_var >= 0.0)
                         || !(0.0..=1.0).contains(&c.spread_share)
                         || !(c.mean_member_var.is_finite() && c.mean_member_var >= 0.0)
+                        || !(c.band_scale.is_finite() && c.band_scale > 0.0)
+                        || !(c.band_ratio_2.is_finite() && c.band_ratio_2 >= 1.0)
                 });
             if bad {
                 return Err(LeapError::file(
                     path,
                     format!(
                         "posterior must hold 6 components, each a finite {k} x {k} covariance, \
-                         a noise variance >= 0 and a spread share in [0, 1]"
+                         a noise variance >= 0, a spread share in [0, 1], a band scale > 0 \
+                         and a band ratio >= 1"
                     ),
                 ));
             }
@@ -423,6 +480,11 @@ pub fn judge_weights(
     }
     let folds = guard.folds.max(2);
     let mut window = assess_features(features, feature_dim, n, guard);
+    let gap = if guard.heldout_gap {
+        (window.autocorrelation_time_samples.ceil() as usize).min(n / folds / 2)
+    } else {
+        0
+    };
     let comps: Vec<ComponentFit> = (0..6)
         .into_par_iter()
         .map(|c| {
@@ -442,7 +504,18 @@ pub fn judge_weights(
             let prev_cov = previous_posterior
                 .and_then(|p| p.components.get(c))
                 .map(|p| p.covariance.clone());
-            fit_component(&y, &t, n, k, &prior, &prev, prev_cov, folds)
+            fit_component(
+                &y,
+                &t,
+                n,
+                k,
+                &prior,
+                &prev,
+                prev_cov,
+                folds,
+                gap,
+                guard.robust,
+            )
         })
         .collect();
     for (c, cf) in comps.iter().enumerate() {
@@ -503,10 +576,11 @@ pub fn judge_weights(
         };
         if refusal.is_none() {
             reasons.push(format!(
-                "{}: held-out MSE {:.3e} new vs {:.3e} in use: {}",
+                "{}: held-out MSE {:.3e} new vs {:.3e} in use, better on {} of {folds} blocks: {}",
                 COMPONENT[c],
                 cf.heldout_mse_new,
                 cf.heldout_mse_previous,
+                cf.blocks_won,
                 if accept { "new weights" } else { "kept" }
             ));
         }
@@ -628,6 +702,7 @@ fn assess_features(x: &[f32], f: usize, n: usize, guard: &GuardConfig) -> Window
 
 struct ComponentFit {
     new: Vec<f64>,
+    blocks_won: usize,
     lambda: f64,
     condition_number: f64,
     heldout_mse_new: f64,
@@ -773,6 +848,68 @@ fn fit_noise(r: &[f64], s2: &[f64]) -> (f64, f64, f64) {
     (best.1, best.2, mean_s2)
 }
 
+/// Rows of `y` (column-major `n x k`) and `t` scaled by `sqrt(w)`: weighted least squares
+/// through the unweighted statistics.
+fn weighted_rows(y: &[f64], t: &[f64], n: usize, k: usize, w: &[f64]) -> (Vec<f64>, Vec<f64>) {
+    let r: Vec<f64> = w.iter().map(|v| v.sqrt()).collect();
+    let yw = (0..k * n).map(|j| y[j] * r[j % n]).collect();
+    let tw = t.iter().zip(&r).map(|(a, b)| a * b).collect();
+    (yw, tw)
+}
+
+/// Tukey's biweight constant (95% efficiency under Gaussian errors).
+const BIWEIGHT_C: f64 = 4.685;
+
+/// Sample weights of a biweight M-estimate (iteratively reweighted ridge towards the
+/// prior, started at the weights in use; scale = 1.4826 x median |residual|). Why: a
+/// window can hold an episode that no weighting of the members explains (a motion the
+/// predictor never saw, where even the true damage's latent is off by ~9 N); least
+/// squares bends all 30 weights to it, and the contorted weights fail elsewhere.
+fn robust_sample_weights(
+    y: &[f64],
+    t: &[f64],
+    n: usize,
+    k: usize,
+    prior: &DVector<f64>,
+    prev: &DVector<f64>,
+    bounds: &[(usize, usize)],
+) -> Vec<f64> {
+    let mut a = prev.clone();
+    let mut w = vec![1.0f64; n];
+    for _ in 0..4 {
+        let r: Vec<f64> = (0..n)
+            .map(|s| (0..k).map(|i| y[i * n + s] * a[i]).sum::<f64>() - t[s])
+            .collect();
+        let mut abs: Vec<f64> = r.iter().map(|v| v.abs()).collect();
+        abs.sort_by(|x, z| x.total_cmp(z));
+        let scale = 1.4826 * abs[n / 2];
+        if !(scale.is_finite() && scale > 0.0) {
+            break;
+        }
+        for (ws, rs) in w.iter_mut().zip(&r) {
+            let u = rs / (BIWEIGHT_C * scale);
+            *ws = if u.abs() < 1.0 {
+                (1.0 - u * u).powi(2)
+            } else {
+                0.0
+            };
+        }
+        let (yw, tw) = weighted_rows(y, t, n, k, &w);
+        let blocks: Vec<Stats> = bounds
+            .iter()
+            .map(|&(s0, s1)| block_stats(&yw, &tw, n, k, s0, s1))
+            .collect();
+        let refs: Vec<&Stats> = blocks.iter().collect();
+        let mut all = Stats::zeros(k);
+        for b in &blocks {
+            all.add(b);
+        }
+        let lam = inner_cv_lambda(&refs, prior, k);
+        a = ridge(&SymmetricEigen::new(all.g.clone()), &all, prior, lam);
+    }
+    w
+}
+
 #[allow(clippy::too_many_arguments)]
 fn fit_component(
     y: &[f64],
@@ -783,6 +920,8 @@ fn fit_component(
     previous: &[f64],
     previous_cov: Option<Vec<f64>>,
     folds: usize,
+    gap: usize,
+    robust: bool,
 ) -> ComponentFit {
     let prior = DVector::from_column_slice(prior);
     let prev = DVector::from_column_slice(previous);
@@ -790,9 +929,18 @@ fn fit_component(
     let bounds: Vec<(usize, usize)> = (0..folds)
         .map(|f| (f * n / folds, (f + 1) * n / folds))
         .collect();
+    // The fit and the held-out check weigh samples by how far they lie from what the
+    // ensemble can explain (the residuals and the bands below stay unweighted).
+    let sw = if robust && folds >= 2 {
+        robust_sample_weights(y, t, n, k, &prior, &prev, &bounds)
+    } else {
+        vec![1.0; n]
+    };
+    let (yw, tw) = weighted_rows(y, t, n, k, &sw);
+    let (ys, ts) = (&yw[..], &tw[..]);
     let blocks: Vec<Stats> = bounds
         .iter()
-        .map(|&(s0, s1)| block_stats(y, t, n, k, s0, s1))
+        .map(|&(s0, s1)| block_stats(ys, ts, n, k, s0, s1))
         .collect();
     let mut all = Stats::zeros(k);
     for b in &blocks {
@@ -820,14 +968,38 @@ fn fit_component(
     // Outer blocked check: candidate fitted without block f vs the weights in use.
     let mut heldout_pred = vec![0.0f64; n];
     let (mut sse_new, mut sse_prev) = (0.0, 0.0);
+    let mut blocks_won = 0;
     if folds >= 3 {
         for (f, &(s0, s1)) in bounds.iter().enumerate() {
-            let others: Vec<&Stats> = (0..folds).filter(|&g| g != f).map(|g| &blocks[g]).collect();
-            let tr = all.sub(&blocks[f]);
+            // The blocks next to the held-out one lose `gap` samples at the shared edge:
+            // samples that close in time are near copies of the held-out ones.
+            let trimmed: Vec<Stats> = (0..folds)
+                .filter(|&g| g != f)
+                .map(|g| {
+                    let (mut a, mut b) = bounds[g];
+                    if g + 1 == f {
+                        b = b.saturating_sub(gap).max(a);
+                    }
+                    if g == f + 1 {
+                        a = (a + gap).min(b);
+                    }
+                    if (a, b) == bounds[g] {
+                        blocks[g].clone()
+                    } else {
+                        block_stats(ys, ts, n, k, a, b)
+                    }
+                })
+                .collect();
+            let others: Vec<&Stats> = trimmed.iter().collect();
+            let mut tr = Stats::zeros(k);
+            for o in &others {
+                tr.add(o);
+            }
             let lam_f = inner_cv_lambda(&others, &prior, k);
             let a_f = ridge(&SymmetricEigen::new(tr.g.clone()), &tr, &prior, lam_f);
             sse_new += blocks[f].sse(&a_f);
             sse_prev += blocks[f].sse(&prev);
+            blocks_won += usize::from(blocks[f].sse(&a_f) < blocks[f].sse(&prev));
             for s in s0..s1 {
                 heldout_pred[s] = (0..k).map(|i| y[i * n + s] * a_f[i]).sum();
             }
@@ -891,28 +1063,43 @@ fn fit_component(
             .map(|(i, j)| m[(i, j)])
             .collect()
     };
+    let mut posterior_new = ComponentPosterior {
+        covariance: row_major(&cov),
+        noise_var: v_new,
+        spread_share: rho_new,
+        mean_member_var: ms_new,
+        residual_autocorrelation_time: tau_new,
+        band_scale: 1.0,
+        band_ratio_2: 2.0,
+    };
+    let mut posterior_previous = ComponentPosterior {
+        covariance: previous_cov
+            .filter(|c| c.len() == k * k)
+            .unwrap_or_else(|| vec![0.0; k * k]),
+        noise_var: v_prev,
+        spread_share: rho_prev,
+        mean_member_var: ms_prev,
+        residual_autocorrelation_time: integrated_autocorrelation_time(&res_prev),
+        band_scale: 1.0,
+        band_ratio_2: 2.0,
+    };
+    // The bands as probability intervals: quantiles of the held-out residuals (the
+    // previous weights were not fitted on this window, so all of it is held out for them).
+    (posterior_new.band_scale, posterior_new.band_ratio_2) =
+        band_calibration(&mut standardised(&heldout_res, y, n, k, &posterior_new));
+    (
+        posterior_previous.band_scale,
+        posterior_previous.band_ratio_2,
+    ) = band_calibration(&mut standardised(&res_prev, y, n, k, &posterior_previous));
     ComponentFit {
         new: new.iter().copied().collect(),
+        blocks_won,
         lambda,
         condition_number,
         heldout_mse_new: sse_new / n as f64,
         heldout_mse_previous: sse_prev / n as f64,
-        posterior_new: ComponentPosterior {
-            covariance: row_major(&cov),
-            noise_var: v_new,
-            spread_share: rho_new,
-            mean_member_var: ms_new,
-            residual_autocorrelation_time: tau_new,
-        },
-        posterior_previous: ComponentPosterior {
-            covariance: previous_cov
-                .filter(|c| c.len() == k * k)
-                .unwrap_or_else(|| vec![0.0; k * k]),
-            noise_var: v_prev,
-            spread_share: rho_prev,
-            mean_member_var: ms_prev,
-            residual_autocorrelation_time: integrated_autocorrelation_time(&res_prev),
-        },
+        posterior_new,
+        posterior_previous,
     }
 }
 
@@ -995,20 +1182,65 @@ pub(crate) fn component_mean_std(
         let row = &p.covariance[i * kk..(i + 1) * kk];
         quad += yi * row.iter().zip(yv).map(|(a, b)| a * b).sum::<f64>();
     }
-    (mu, (p.noise_var * h + quad.max(0.0)).sqrt())
+    (mu, p.band_scale * (p.noise_var * h + quad.max(0.0)).sqrt())
 }
 
-/// Fractions of errors inside 1 and 2 predictive standard deviations, per component.
-pub fn coverage(pred: &[Wrench], std: &[Wrench], truth: &[Wrench]) -> ([f64; 6], [f64; 6]) {
-    let (c1, c2, n) = coverage_counts(pred, std, truth);
+/// `(band_scale, band_ratio_2)` from standardised held-out residuals `z = r / sigma_model`:
+/// the empirical 68.3% and 95.4% quantiles of `|z|`. Few residuals (under 50) cannot
+/// place a 95% quantile: the Gaussian `(1, 2)`.
+fn band_calibration(z: &mut [f64]) -> (f64, f64) {
+    z.iter_mut().for_each(|v| *v = v.abs());
+    z.sort_by(|a, b| a.total_cmp(b));
+    let n = z.len();
+    if n < 50 || !z.iter().all(|v| v.is_finite()) {
+        return (1.0, 2.0);
+    }
+    let q = |p: f64| {
+        let x = p * (n - 1) as f64;
+        let (i, f) = (x.floor() as usize, x - x.floor());
+        z[i] + f * (z[(i + 1).min(n - 1)] - z[i])
+    };
+    let (q1, q2) = (q(0.6827), q(0.9545));
+    if !(q1 > 0.0 && q2.is_finite()) {
+        return (1.0, 2.0);
+    }
+    (q1, (q2 / q1).max(1.0))
+}
+
+/// Standardised residuals `r / sigma_model(x)` for a posterior whose band scale is 1.
+fn standardised(r: &[f64], y: &[f64], n: usize, k: usize, p: &ComponentPosterior) -> Vec<f64> {
+    let mut yv = vec![0.0f64; k];
+    let dummy = vec![[0.0f64; 6]; k];
+    (0..n)
+        .map(|s| {
+            for (i, v) in yv.iter_mut().enumerate() {
+                *v = y[i * n + s];
+            }
+            let (_, sd) = component_mean_std(&yv, &dummy, 0, p);
+            r[s] / sd.max(1e-300)
+        })
+        .collect()
+}
+
+/// Fractions of errors inside the 1-sigma (68.3%) and 2-sigma (95.4%) bands, per
+/// component; the 2-sigma band is `ratio2[c] x std` ([`Posterior::band_ratio_2`]; 2 for
+/// a Gaussian).
+pub fn coverage(
+    pred: &[Wrench],
+    std: &[Wrench],
+    ratio2: &[f64; 6],
+    truth: &[Wrench],
+) -> ([f64; 6], [f64; 6]) {
+    let (c1, c2, n) = coverage_counts(pred, std, ratio2, truth);
     let f = |c: [usize; 6]| c.map(|v| if n > 0 { v as f64 / n as f64 } else { f64::NAN });
     (f(c1), f(c2))
 }
 
-/// Counts inside 1 and 2 standard deviations, and the number of samples.
+/// Counts inside the 1-sigma and 2-sigma bands (as [`coverage`]), and the number of samples.
 pub fn coverage_counts(
     pred: &[Wrench],
     std: &[Wrench],
+    ratio2: &[f64; 6],
     truth: &[Wrench],
 ) -> ([usize; 6], [usize; 6], usize) {
     let mut c1 = [0usize; 6];
@@ -1018,7 +1250,7 @@ pub fn coverage_counts(
         for c in 0..6 {
             let e = (pred[s][c] - truth[s][c]).abs();
             c1[c] += (e <= std[s][c]) as usize;
-            c2[c] += (e <= 2.0 * std[s][c]) as usize;
+            c2[c] += (e <= ratio2[c] * std[s][c]) as usize;
         }
     }
     (c1, c2, n)

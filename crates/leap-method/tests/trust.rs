@@ -117,7 +117,7 @@ fn informative_window_is_accepted_and_its_bands_are_calibrated_on_held_out_data(
     let mt = toy.members(&xt, nt);
     let tt = targets(&mt, nt, &a, 0.5, 5);
     let (mean, std) = std_from_members(&mt, nt, K, &j.weights, &j.posterior);
-    let (c1, c2) = coverage(&mean, &std, &tt);
+    let (c1, c2) = coverage(&mean, &std, &j.posterior.band_ratio_2(), &tt);
     for c in 0..6 {
         assert!((c1[c] - 0.683).abs() < 0.05, "1 sigma {c1:?}");
         assert!((c2[c] - 0.954).abs() < 0.03, "2 sigma {c2:?}");
@@ -387,4 +387,125 @@ fn guarded_adaptation_on_a_trained_model_round_trips_its_file_and_predicts_with_
         .unwrap_err()
         .to_string();
     assert!(e.contains("posterior"), "{e}");
+}
+
+/// Mean over components of the MSE of weights `w` on member outputs `m` against `t`.
+fn mse_of(m: &[f32], n: usize, w: &[[f64; 6]], t: &[Wrench]) -> [f64; 6] {
+    std::array::from_fn(|c| {
+        (0..n)
+            .map(|s| {
+                let p: f64 = (0..K)
+                    .map(|i| w[i][c] * m[(i * n + s) * 6 + c] as f64)
+                    .sum();
+                (p - t[s][c]).powi(2)
+            })
+            .sum::<f64>()
+            / n as f64
+    })
+}
+
+#[test]
+fn an_episode_no_weighting_explains_does_not_steer_the_weights() {
+    // The window holds a real change (truth weights, not the uniform ones in use) and,
+    // in its last fifth, an episode the ensemble cannot explain (a large error that a
+    // contorted weighting of two members happens to follow). On fresh data without
+    // the episode, the weights in use must not be replaced by worse ones.
+    let toy = Toy::new(21);
+    let n = 2500;
+    let x = features(n, 22);
+    let m = toy.members(&x, n);
+    let a = truth_weights();
+    let mut t = targets(&m, n, &a, 0.3, 23);
+    for s in 4 * n / 5..n {
+        for c in 0..6 {
+            let d = m[s * 6 + c] as f64 - m[(n + s) * 6 + c] as f64;
+            t[s][c] += 12.0 * d + 20.0;
+        }
+    }
+    let nt = 3000;
+    let xt = features(nt, 24);
+    let mt = toy.members(&xt, nt);
+    let tt = targets(&mt, nt, &a, 0.3, 25);
+    let prev = uniform();
+    let before = mse_of(&mt, nt, &prev, &tt);
+    let old = GuardConfig {
+        robust: false,
+        heldout_gap: false,
+        ..GuardConfig::default()
+    };
+    let j_old = judge(&x, &t, &m, &prev, &old);
+    let after_old = mse_of(&mt, nt, &j_old.weights, &tt);
+    let j = judge(&x, &t, &m, &prev, &GuardConfig::default());
+    let after = mse_of(&mt, nt, &j.weights, &tt);
+    // Without the robust weighting the guard accepts weights worse than those in use.
+    assert!(
+        (0..6).any(|c| after_old[c] > 1.5 * before[c]),
+        "old guard: before {before:?} after {after_old:?}"
+    );
+    for c in 0..6 {
+        assert!(
+            after[c] <= before[c] * 1.01,
+            "component {c}: before {} after {} ({:?})",
+            before[c],
+            after[c],
+            j.judgement.reasons
+        );
+    }
+    // And the real change is still learnt.
+    assert!(
+        after.iter().sum::<f64>() < 0.5 * before.iter().sum::<f64>(),
+        "before {before:?} after {after:?}"
+    );
+}
+
+#[test]
+fn heavy_tailed_errors_get_probability_bands_not_gaussian_ones() {
+    // Student-t (3 dof) noise: one Gaussian std cannot hold 68.3% and 95.4% at once
+    // (a std fitted by likelihood gives ~80% / 95%, a 68% one ~68% / 90%). The quantile
+    // calibration on the window's held-out residuals gives both on fresh data.
+    let toy = Toy::new(31);
+    let a = truth_weights();
+    let t_noise = |n: usize, seed: u64| -> Vec<f64> {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        (0..n * 6)
+            .map(|_| {
+                let z: f64 = rng.sample(StandardNormal);
+                let chi: f64 = (0..3)
+                    .map(|_| rng.sample::<f64, _>(StandardNormal).powi(2))
+                    .sum();
+                0.5 * z / (chi / 3.0).sqrt()
+            })
+            .collect()
+    };
+    let make = |n: usize, seed: u64| {
+        let x = features(n, seed);
+        let m = toy.members(&x, n);
+        let mut t = targets(&m, n, &a, 0.0, seed + 1);
+        let e = t_noise(n, seed + 2);
+        for s in 0..n {
+            for c in 0..6 {
+                t[s][c] += e[s * 6 + c];
+            }
+        }
+        (x, m, t)
+    };
+    let n = 3000;
+    let (x, m, t) = make(n, 32);
+    let j = judge(&x, &t, &m, &uniform(), &GuardConfig::default());
+    let nt = 6000;
+    let (_, mt, tt) = make(nt, 40);
+    let (mean, std) = std_from_members(&mt, nt, K, &j.weights, &j.posterior);
+    let ratio = j.posterior.band_ratio_2();
+    let (c1, c2) = coverage(&mean, &std, &ratio, &tt);
+    for c in 0..6 {
+        assert!((c1[c] - 0.683).abs() < 0.04, "1 sigma {c1:?}");
+        assert!((c2[c] - 0.954).abs() < 0.02, "2 sigma {c2:?}");
+        assert!(
+            ratio[c] > 2.2,
+            "heavy tails need a wider 95% band: {ratio:?}"
+        );
+    }
+    // The Gaussian reading of the same std (2 x std) falls short of 95.4%.
+    let (_, g2) = coverage(&mean, &std, &[2.0; 6], &tt);
+    assert!(g2.iter().all(|v| *v < 0.93), "{g2:?}");
 }

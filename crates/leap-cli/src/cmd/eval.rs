@@ -61,7 +61,11 @@ pub fn run(args: EvalArgs) -> Result<()> {
         truth.extend(s.wrenches.iter().copied());
     }
     let mse = mse_per_component(&pred, &truth);
-    let cov = (!std.is_empty()).then(|| leap_method::trust::coverage(&pred, &std, &truth));
+    let ratio2 = weights
+        .posterior
+        .as_ref()
+        .map_or([2.0; 6], |p| p.band_ratio_2());
+    let cov = (!std.is_empty()).then(|| leap_method::trust::coverage(&pred, &std, &ratio2, &truth));
     let paper = mse_to_paper_units(&mse);
     println!("{} samples of {}", truth.len(), args.data.display());
     println!("  component   MSE (SI: N^2 / (N m)^2)   MSE (paper: N^2 / (N cm)^2)");
@@ -80,8 +84,8 @@ pub fn run(args: EvalArgs) -> Result<()> {
                 .collect::<Vec<_>>()
                 .join(" ")
         };
-        println!("  errors inside 1 sigma (target 68%): {}", f(c1));
-        println!("  errors inside 2 sigma (target 95%): {}", f(c2));
+        println!("  errors inside the 1-sigma band (target 68.3%): {}", f(c1));
+        println!("  errors inside the 2-sigma band (target 95.4%): {}", f(c2));
     }
     if let Some(j) = &args.json {
         let r = EvalReport {

@@ -145,7 +145,8 @@ pub fn run(args: DemoArgs) -> Result<()> {
         if settings.quick { " (quick)" } else { "" }
     );
 
-    // 1. Training campaign, in memory.
+    // 1. Training campaign, in memory (its plan alone when a trained model is given:
+    // the plan names the campaign's specimens, which the protocol must not reuse).
     let t = Instant::now();
     let mut plan = leap_sim::campaign_plan(settings.scale, settings.seed);
     plan.items.retain(|i| i.role == Role::Train);
@@ -154,19 +155,6 @@ pub fn run(args: DemoArgs) -> Result<()> {
             i.seconds = sec;
         }
     }
-    let campaign = leap_sim::campaign_segments_with_progress(&plan, &progress)
-        .context("recording the training campaign")?;
-    let data: Vec<LabelledRecording> = campaign
-        .iter()
-        .map(|(item, seg)| LabelledRecording {
-            specimen: item.specimen_name.clone(),
-            damage: item.spec.damage_vector(),
-            poses: seg.poses.clone(),
-            extra: None,
-            wrenches: seg.wrenches.clone(),
-        })
-        .collect();
-    let campaign_rows: usize = data.iter().map(|r| r.poses.len()).sum();
     let campaign_specimen_seeds: Vec<u64> = plan
         .items
         .iter()
@@ -175,63 +163,115 @@ pub fn run(args: DemoArgs) -> Result<()> {
             leap_hsa::Specimen::Ideal => None,
         })
         .collect();
-    timings.insert("campaign_s".into(), t.elapsed().as_secs_f64());
-    eprintln!(
-        "[leap] campaign: {} recordings, {} samples ({:.1} min at 100 Hz)",
-        data.len(),
-        campaign_rows,
-        campaign_rows as f64 / 6000.0
-    );
-
-    // 2. Train, build the ensemble.
-    let t = Instant::now();
     let scheme = leap_hsa::damage_scheme();
+    let model_cfg = ModelConfig::default();
     let train_cfg = TrainConfig {
         max_epochs: settings.epochs,
         batch_size: settings.batch_size,
         seed: settings.seed,
         ..TrainConfig::default()
     };
-    let model_cfg = ModelConfig::default();
-    let (mut model, summary) = LeapModel::train(&scheme, &data, &model_cfg, &train_cfg, &progress)
-        .context("training LEAP on the campaign")?;
-    model
-        .build_ensemble(&EnsembleConfig {
-            k: settings.ensemble_k,
-            n_samples: settings.ensemble_samples,
-            seed: settings.seed,
-            ..EnsembleConfig::default()
-        })
-        .context("building the latent ensemble")?;
-    timings.insert("train_s".into(), t.elapsed().as_secs_f64());
-    eprintln!(
-        "[leap] trained: {} epochs (best {}), {:.0} samples/s",
-        summary.epochs_run, summary.best_epoch, summary.samples_per_s
-    );
+    let (model, training, data) = match &args.model {
+        Some(path) => {
+            let model = LeapModel::load(path)
+                .with_context(|| format!("loading the model bundle --model {}", path.display()))?;
+            anyhow::ensure!(
+                model.ensemble().is_some(),
+                "--model {}: the bundle has no ensemble (build one with `leap train`)",
+                path.display()
+            );
+            eprintln!(
+                "[leap] model: {} (not trained by this run; no MLP-without-latent baseline)",
+                path.display()
+            );
+            let training = json!({"model_bundle": path.display().to_string()});
+            (model, training, None)
+        }
+        None => {
+            let campaign = leap_sim::campaign_segments_with_progress(&plan, &progress)
+                .context("recording the training campaign")?;
+            let data: Vec<LabelledRecording> = campaign
+                .iter()
+                .map(|(item, seg)| LabelledRecording {
+                    specimen: item.specimen_name.clone(),
+                    damage: item.spec.damage_vector(),
+                    poses: seg.poses.clone(),
+                    extra: None,
+                    wrenches: seg.wrenches.clone(),
+                })
+                .collect();
+            let campaign_rows: usize = data.iter().map(|r| r.poses.len()).sum();
+            timings.insert("campaign_s".into(), t.elapsed().as_secs_f64());
+            eprintln!(
+                "[leap] campaign: {} recordings, {} samples ({:.1} min at 100 Hz)",
+                data.len(),
+                campaign_rows,
+                campaign_rows as f64 / 6000.0
+            );
+
+            // 2. Train, build the ensemble.
+            let t = Instant::now();
+            let (mut model, summary) =
+                LeapModel::train(&scheme, &data, &model_cfg, &train_cfg, &progress)
+                    .context("training LEAP on the campaign")?;
+            model
+                .build_ensemble(&EnsembleConfig {
+                    k: settings.ensemble_k,
+                    n_samples: settings.ensemble_samples,
+                    seed: settings.seed,
+                    ..EnsembleConfig::default()
+                })
+                .context("building the latent ensemble")?;
+            timings.insert("train_s".into(), t.elapsed().as_secs_f64());
+            eprintln!(
+                "[leap] trained: {} epochs (best {}), {:.0} samples/s",
+                summary.epochs_run, summary.best_epoch, summary.samples_per_s
+            );
+            let training = json!({
+                "campaign_recordings": campaign.len(),
+                "campaign_samples": campaign_rows,
+                "campaign_minutes": campaign_rows as f64 / 6000.0,
+                "summary": summary,
+                "model": model_cfg,
+                "train_config": train_cfg,
+            });
+            (model, training, Some(data))
+        }
+    };
+    if let Some(path) = &args.save_model {
+        model
+            .save(path)
+            .with_context(|| format!("writing the model bundle --save-model {}", path.display()))?;
+        eprintln!("[leap] model bundle written to {}", path.display());
+    }
 
     // The wrist and tracing parts share this model; `leap demo wrist|tracing` stops after them.
     let parts = wrist::run_parts(&args, &model, &progress)?;
     if args.part != crate::cli::DemoPart::All && args.part != crate::cli::DemoPart::Single {
-        return wrist::write_parts_report(&args, json!({"summary": summary}), parts, t_all);
+        return wrist::write_parts_report(&args, training, parts, t_all);
     }
 
     // Baseline trained once: an MLP without latent input on the intact campaign data.
     let t = Instant::now();
-    let intact_mlp = if settings.train_mlp_baseline {
-        let (m, _) = leap_method::baselines::train_intact_mlp(
-            &scheme, &data, &model_cfg, &train_cfg, &progress,
-        )
-        .context("training the MLP-without-latent baseline on intact data")?;
-        Some(m)
-    } else {
-        None
+    let intact_mlp = match (&data, settings.train_mlp_baseline) {
+        (Some(data), true) => {
+            let (m, _) = leap_method::baselines::train_intact_mlp(
+                &scheme, data, &model_cfg, &train_cfg, &progress,
+            )
+            .context("training the MLP-without-latent baseline on intact data")?;
+            Some(m)
+        }
+        _ => None,
     };
     timings.insert("baseline_training_s".into(), t.elapsed().as_secs_f64());
     drop(data);
 
     // 3. The protocol on fresh specimens.
     let catalogue = embedded_catalogue();
-    let cases = protocol::plan_cases(&settings, &catalogue, &campaign_specimen_seeds)?;
+    let mut cases = protocol::plan_cases(&settings, &catalogue, &campaign_specimen_seeds)?;
+    if !args.only.is_empty() {
+        cases.retain_named(&args.only)?;
+    }
     let t = Instant::now();
     let recordings = protocol::record_all(&cases, &settings, &progress)?;
     timings.insert("protocol_recording_s".into(), t.elapsed().as_secs_f64());
@@ -250,45 +290,46 @@ pub fn run(args: DemoArgs) -> Result<()> {
     let t = Instant::now();
     let mut plots = plots::write_all(&args.out, &outcome, &settings)?;
     timings.insert("plots_s".into(), t.elapsed().as_secs_f64());
-    // 5. Damage diagnosis on fresh specimens, one per single coordinate.
+    // 5. Damage diagnosis on fresh specimens, one per single coordinate (not with --only).
     let t = Instant::now();
-    let (diag, diag_plots) = diagnosis::run(
-        &model,
-        &settings,
-        &campaign_specimen_seeds,
-        &progress,
-        &args.out,
-    )?;
-    plots.extend(diag_plots);
+    let diag = if args.only.is_empty() {
+        let (diag, diag_plots) = diagnosis::run(
+            &model,
+            &settings,
+            &campaign_specimen_seeds,
+            &progress,
+            &args.out,
+        )?;
+        plots.extend(diag_plots);
+        Some(diag)
+    } else {
+        None
+    };
     timings.insert("diagnosis_s".into(), t.elapsed().as_secs_f64());
     timings.insert("total_s".into(), t_all.elapsed().as_secs_f64());
 
-    let training = json!({
-        "campaign_recordings": campaign.len(),
-        "campaign_samples": campaign_rows,
-        "campaign_minutes": campaign_rows as f64 / 6000.0,
-        "summary": summary,
-        "model": model_cfg,
-        "train_config": train_cfg,
-    });
     let report = protocol::build_report(&outcome, &settings, training, timings.clone(), plots);
     let path = args.out.join("report.json");
     let mut parts = parts;
-    parts.push((
-        "diagnosis".into(),
-        serde_json::to_value(&diag).context("serialising the diagnosis")?,
-    ));
+    if let Some(diag) = &diag {
+        parts.push((
+            "diagnosis".into(),
+            serde_json::to_value(diag).context("serialising the diagnosis")?,
+        ));
+    }
     let merged = wrist::merge(&report, parts)?;
     io::write_json(&path, &merged)?;
     table::print(&report, &settings);
-    diagnosis::print(&diag);
+    if let Some(diag) = &diag {
+        diagnosis::print(diag);
+    }
     wrist::print_summary(&merged);
     println!("\nreport: {} (plots beside it)", path.display());
     println!(
         "wall time: {:.1} s (campaign {:.1} s, training {:.1} s, baseline training {:.1} s, protocol {:.1} s)",
         timings["total_s"],
-        timings["campaign_s"],
-        timings["train_s"],
+        timings.get("campaign_s").copied().unwrap_or(0.0),
+        timings.get("train_s").copied().unwrap_or(0.0),
         timings["baseline_training_s"],
         timings["protocol_recording_s"] + timings["protocol_evaluation_s"]
     );

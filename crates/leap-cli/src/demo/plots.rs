@@ -76,7 +76,7 @@ pub fn write_all(dir: &Path, o: &Outcome, _s: &DemoSettings) -> Result<Vec<Strin
                         .iter()
                         .zip(&tr.after_std)
                         .step_by(stride)
-                        .map(|(&t, s)| (t, sign * 2.0 * s[c]))
+                        .map(|(&t, s)| (t, sign * tr.band_ratio_2[c] * s[c]))
                         .collect()
                 };
                 Panel {
@@ -95,7 +95,7 @@ pub fn write_all(dir: &Path, o: &Outcome, _s: &DemoSettings) -> Result<Vec<Strin
                             color: colors::AFTER,
                         },
                         Series {
-                            label: "+-2 sigma (predictive, after)".into(),
+                            label: "95.4% band (predictive, after)".into(),
                             points: band(1.0),
                             color: colors::BAND,
                         },

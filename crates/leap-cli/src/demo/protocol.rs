@@ -98,6 +98,42 @@ pub struct Cases {
     pub jobs: Vec<RecordSpec>,
 }
 
+impl Cases {
+    /// Keeps the cases whose specimen name contains one of `names` (`leap demo --only`),
+    /// and only their recordings; seeds stay those of the full plan, so a case gives the
+    /// same numbers alone as in the full protocol.
+    pub fn retain_named(&mut self, names: &[String]) -> Result<()> {
+        self.cases
+            .retain(|c| names.iter().any(|n| c.specimen.contains(n.as_str())));
+        if self.cases.is_empty() {
+            bail!(
+                "--only {}: no case of the protocol has a specimen name containing it \
+                 (names look like demo-vc-VCA3-s2, demo-hc-HCB3, demo-repaired-hsa13)",
+                names.join(",")
+            );
+        }
+        let old = std::mem::take(&mut self.jobs);
+        let mut remap = BTreeMap::new();
+        let mut keep = |i: &mut usize, jobs: &mut Vec<RecordSpec>| {
+            *i = *remap.entry(*i).or_insert_with(|| {
+                jobs.push(old[*i].clone());
+                jobs.len() - 1
+            });
+        };
+        for c in &mut self.cases {
+            keep(&mut c.intact, &mut self.jobs);
+            for st in &mut c.states {
+                keep(&mut st.window, &mut self.jobs);
+                keep(&mut st.test, &mut self.jobs);
+                if let Some(x) = st.test_cross.as_mut() {
+                    keep(x, &mut self.jobs);
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
 fn spec(specimen: u64, damage: DamageState, repairs: Vec<leap_hsa::DamageCoordinate>) -> HsaSpec {
     HsaSpec {
         specimen: Specimen::Seeded(specimen),
@@ -303,6 +339,8 @@ pub struct ErrorTrace {
     pub after: Vec<Wrench>,
     /// Predictive standard deviation of the adapted weights.
     pub after_std: Vec<Wrench>,
+    /// Per component, the 95.4% band's half-width over the std.
+    pub band_ratio_2: [f64; 6],
 }
 
 /// Counts of test errors inside 1 and 2 predictive standard deviations.
@@ -403,7 +441,13 @@ pub fn evaluate_all(
             let pred_before = predict_adapted(ctx.model, &intact.weights, &test.poses, extra)?;
             let (pred_after, std_after) =
                 predict_adapted_with_std(ctx.model, &guarded.weights, &test.poses, extra)?;
-            let (in1, in2, ncov) = coverage_counts(&pred_after, &std_after, &test.wrenches);
+            let ratio2 = guarded
+                .weights
+                .posterior
+                .as_ref()
+                .map_or([2.0; 6], |p| p.band_ratio_2());
+            let (in1, in2, ncov) =
+                coverage_counts(&pred_after, &std_after, &ratio2, &test.wrenches);
             if case.kind == CaseKind::VerticalCut {
                 out.coverage_vertical.add(in1, in2, ncov);
             } else {
@@ -537,6 +581,7 @@ pub fn evaluate_all(
                     before: before_label,
                     after: diff(&pred_after, truth),
                     after_std: std_after.clone(),
+                    band_ratio_2: ratio2,
                 });
             }
             previous = guarded.weights.clone();
