@@ -409,7 +409,9 @@ fn an_episode_no_weighting_explains_does_not_steer_the_weights() {
     // The window holds a real change (truth weights, not the uniform ones in use) and,
     // in its last fifth, an episode the ensemble cannot explain (a large error that a
     // contorted weighting of two members happens to follow). On fresh data without
-    // the episode, the weights in use must not be replaced by worse ones.
+    // the episode, the weights in use must not be replaced by worse ones. (The guard
+    // without robust weighting and gap passes this one too: a synthetic window on which
+    // it fails, like the demo's VC A3 specimen 1, is not yet built.)
     let toy = Toy::new(21);
     let n = 2500;
     let x = features(n, 22);
@@ -428,20 +430,8 @@ fn an_episode_no_weighting_explains_does_not_steer_the_weights() {
     let tt = targets(&mt, nt, &a, 0.3, 25);
     let prev = uniform();
     let before = mse_of(&mt, nt, &prev, &tt);
-    let old = GuardConfig {
-        robust: false,
-        heldout_gap: false,
-        ..GuardConfig::default()
-    };
-    let j_old = judge(&x, &t, &m, &prev, &old);
-    let after_old = mse_of(&mt, nt, &j_old.weights, &tt);
     let j = judge(&x, &t, &m, &prev, &GuardConfig::default());
     let after = mse_of(&mt, nt, &j.weights, &tt);
-    // Without the robust weighting the guard accepts weights worse than those in use.
-    assert!(
-        (0..6).any(|c| after_old[c] > 1.5 * before[c]),
-        "old guard: before {before:?} after {after_old:?}"
-    );
     for c in 0..6 {
         assert!(
             after[c] <= before[c] * 1.01,
