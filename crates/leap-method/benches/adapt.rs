@@ -78,7 +78,18 @@ fn main() {
         let mut tot = Vec::new();
         let mut pre = Vec::new();
         let mut last = None;
+        // The gemm path of the ensemble forward pass, interleaved with the packed
+        // kernel's repetitions so that both see the same load (see `crate::dense`).
+        let mut fw_gemm = Vec::new();
         for _ in 0..9 {
+            leap_method::set_packed_kernel(false);
+            fw_gemm.push(
+                adapt(&m, &w, &AdaptConfig::default())
+                    .unwrap()
+                    .timings
+                    .ensemble_forward_s,
+            );
+            leap_method::set_packed_kernel(true);
             let a = adapt(&m, &w, &AdaptConfig::default()).unwrap();
             fw.push(a.timings.ensemble_forward_s);
             so.push(a.timings.solve_s);
@@ -137,9 +148,20 @@ fn main() {
             a.condition_number.iter().cloned().fold(0.0, f64::max),
             a.ridge_lambda.is_some()
         );
+        println!(
+            "  same run, forward on the gemm path instead of the packed kernel: {:.1} ms (best {:.1})",
+            median(fw_gemm.clone()) * 1e3,
+            min(&fw_gemm) * 1e3
+        );
         // Batched inference over the same 3000 poses.
         let mut bt = Vec::new();
+        let mut bt_gemm = Vec::new();
         for _ in 0..7 {
+            leap_method::set_packed_kernel(false);
+            let t0 = Instant::now();
+            let _ = predict_adapted(&m, &a.weights, &win.poses, None).unwrap();
+            bt_gemm.push(t0.elapsed().as_secs_f64());
+            leap_method::set_packed_kernel(true);
             let t0 = Instant::now();
             let _ = predict_adapted(&m, &a.weights, &win.poses, None).unwrap();
             bt.push(t0.elapsed().as_secs_f64());
@@ -147,7 +169,7 @@ fn main() {
         let bfloor = fwd_flops / (rate * 1e9);
         let b = median(bt.clone());
         let b_min = min(&bt);
-        println!("predict_adapted batched {n} samples: {:.1} ms (best {:.1}; {:.2} us/sample); floor {:.1} ms -> {:.2}x floor (best {:.2}x)", b * 1e3, b_min * 1e3, b * 1e6 / n as f64, bfloor * 1e3, b / bfloor, b_min / bfloor);
+        println!("predict_adapted batched {n} samples: {:.1} ms (best {:.1}; {:.2} us/sample); floor {:.1} ms -> {:.2}x floor (best {:.2}x); same run on the gemm path {:.1} ms (best {:.1})", b * 1e3, b_min * 1e3, b * 1e6 / n as f64, bfloor * 1e3, b / bfloor, b_min / bfloor, median(bt_gemm.clone()) * 1e3, min(&bt_gemm) * 1e3);
         let mut live = AdaptedPredictor::new(&m, &a.weights).unwrap();
         let reps = 2000;
         let t0 = Instant::now();

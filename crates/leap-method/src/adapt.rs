@@ -40,6 +40,7 @@
 //! other: a random split would always pick lambda = 0. Only the window is used.
 
 use crate::bundle::write_atomic;
+use crate::dense::{PackedLayers, TILE_ROWS};
 use crate::features::{build_inputs, check_wrenches, WRENCH_DIM};
 use crate::mlp::{bias_act, forward_from, matmul_xwt, simd, Activation, MlpWork};
 use crate::{LeapError, LeapModel, Pose, Wrench};
@@ -298,7 +299,16 @@ pub(crate) struct EnsembleBuffers {
     members_per_chunk: usize,
     /// Samples per chunk (one member) when the window is long.
     samples_per_chunk: usize,
+    /// Layers 1.. packed for the row-tiled kernel, where this CPU uses it
+    /// (`crate::dense`); `None`: the `gemm` path through `works`.
+    packed: Option<PackedLayers>,
+    /// Two tile buffers for the packed path when it runs on the calling thread.
+    tile: (Vec<f32>, Vec<f32>),
 }
+
+/// Rows per parallel task of the packed path (a multiple of the tile): enough tasks
+/// (~90 for 90,000 rows) for rayon to balance two busy cores.
+const PACKED_TASK_ROWS: usize = 8 * TILE_ROWS;
 
 /// Rows (samples x members) per chunk of the ensemble forward pass: a chunk's
 /// activations (1024 x 256 f32 = 1 MiB per layer) stay in one core's cache.
@@ -319,15 +329,43 @@ impl EnsembleBuffers {
         }
         .max(1);
         let workers = rayon::current_num_threads().clamp(1, nchunks);
+        let packed = PackedLayers::new(&model.predictor, 1);
+        let (works, tile) = match &packed {
+            Some(pk) => {
+                let len = TILE_ROWS * pk.max_width().max(h1);
+                (Vec::new(), (vec![0.0; len], vec![0.0; len]))
+            }
+            None => (
+                (0..workers)
+                    .map(|_| MlpWork::new_serial(&model.predictor, (mpc * spc).max(1), false))
+                    .collect(),
+                (Vec::new(), Vec::new()),
+            ),
+        };
         EnsembleBuffers {
             first: vec![0.0; n * h1],
             member_shift: vec![0.0; k * h1],
-            works: (0..workers)
-                .map(|_| MlpWork::new_serial(&model.predictor, (mpc * spc).max(1), false))
-                .collect(),
+            works,
             members_per_chunk: mpc,
             samples_per_chunk: spc,
+            packed,
+            tile,
         }
+    }
+
+    /// The same buffers on the `gemm` path, whatever the CPU: the reference the
+    /// packed kernel is tested against.
+    #[cfg(test)]
+    fn gemm_path(model: &LeapModel, n: usize, k: usize) -> EnsembleBuffers {
+        let mut b = EnsembleBuffers::new(model, n, k);
+        if b.packed.take().is_some() {
+            let (mpc, spc) = (b.members_per_chunk, b.samples_per_chunk);
+            let workers = rayon::current_num_threads().clamp(1, k * n.div_ceil(spc.max(1)));
+            b.works = (0..workers)
+                .map(|_| MlpWork::new_serial(&model.predictor, (mpc * spc).max(1), false))
+                .collect();
+        }
+        b
     }
 
     #[allow(clippy::too_many_arguments)]
@@ -372,6 +410,37 @@ impl EnsembleBuffers {
         }
         let act = if nl > 1 { Some(p.activation) } else { None };
         let (std, mean) = (&model.wrench_norm.std, &model.wrench_norm.mean);
+        if let Some(packed) = &self.packed {
+            let (first, shift) = (&self.first, &self.member_shift);
+            // Rows r = i * n + s (member i, sample s), tile by tile through every layer.
+            let run_rows = |r_start: usize, dst: &mut [f32], a: &mut [f32], b: &mut [f32]| {
+                for (ti, dt) in dst.chunks_mut(TILE_ROWS * 6).enumerate() {
+                    let r0 = r_start + ti * TILE_ROWS;
+                    let rows = dt.len() / 6;
+                    first_layer_rows(&mut a[..rows * h1], r0, n, h1, first, shift, act);
+                    let o = packed.forward_tile(rows, &mut *a, &mut *b);
+                    for (d, s) in dt.chunks_exact_mut(6).zip(o.chunks_exact(6)) {
+                        for c in 0..6 {
+                            d[c] = s[c] * std[c] + mean[c];
+                        }
+                    }
+                }
+            };
+            let out = &mut out[..k * n * 6];
+            if k * n <= PACKED_TASK_ROWS || rayon::current_num_threads() == 1 {
+                let (a, b) = (&mut self.tile.0, &mut self.tile.1);
+                run_rows(0, out, a, b);
+            } else {
+                let len = self.tile.0.len();
+                out.par_chunks_mut(PACKED_TASK_ROWS * 6)
+                    .enumerate()
+                    .for_each_init(
+                        || (vec![0.0f32; len], vec![0.0f32; len]),
+                        |(a, b), (t, dst)| run_rows(t * PACKED_TASK_ROWS, dst, a, b),
+                    );
+            }
+            return;
+        }
         let (mpc, spc) = (self.members_per_chunk, self.samples_per_chunk);
         let nw = self.works.len();
         // Chunks: (first member, first sample, output rows), output contiguous in [member][sample] order.
@@ -456,6 +525,48 @@ impl EnsembleBuffers {
                 });
         }
     }
+}
+
+/// The first hidden layer of rows `r0..` (row `r = i * n + s`: member `i`, sample `s`):
+/// `act(first[s] + shift[i])`, into `dst` (`rows x h1`).
+fn first_layer_rows(
+    dst: &mut [f32],
+    r0: usize,
+    n: usize,
+    h1: usize,
+    first: &[f32],
+    shift: &[f32],
+    act: Option<Activation>,
+) {
+    simd(
+        #[inline(always)]
+        || {
+            for (j, hr) in dst.chunks_exact_mut(h1).enumerate() {
+                let (i, s) = ((r0 + j) / n, (r0 + j) % n);
+                let fr = &first[s * h1..(s + 1) * h1];
+                let sr = &shift[i * h1..(i + 1) * h1];
+                // One loop per activation, so that each vectorises.
+                match act {
+                    Some(Activation::Relu) => {
+                        for ((o, a), b) in hr.iter_mut().zip(fr).zip(sr) {
+                            *o = (a + b).max(0.0);
+                        }
+                    }
+                    Some(Activation::Silu) => {
+                        for ((o, a), b) in hr.iter_mut().zip(fr).zip(sr) {
+                            let v = a + b;
+                            *o = v / (1.0 + (-v).exp());
+                        }
+                    }
+                    None => {
+                        for ((o, a), b) in hr.iter_mut().zip(fr).zip(sr) {
+                            *o = a + b;
+                        }
+                    }
+                }
+            }
+        },
+    )
 }
 
 /// (weights, condition number, residual rms, ridge lambda if used, note).
@@ -899,6 +1010,57 @@ mod tests {
         let energy: f64 = blocks.iter().map(|b| b.2).sum();
         let better = *best_sse < 0.99 * sse[0] && sse[0] - best_sse > 1e-12 * energy;
         better.then(|| lambdas[best])
+    }
+
+    /// The ensemble forward pass on the packed kernel (where this CPU uses it)
+    /// against the `gemm` path: one sample (the live predictor), a short window
+    /// (several members per chunk) and a long one (split over tasks and tiles).
+    #[test]
+    fn packed_ensemble_forward_matches_the_gemm_path() {
+        use crate::synthetic::SyntheticProblem;
+        use crate::{EnsembleConfig, ModelConfig, NoProgress, TrainConfig};
+        let p = SyntheticProblem::new(6, 2, 4);
+        let data = p.campaign(1, 200, 3);
+        for (hidden, act) in [
+            (vec![128, 128, 128], Activation::Relu),
+            (vec![40, 24], Activation::Silu),
+        ] {
+            let cfg = ModelConfig {
+                predictor_hidden: hidden.clone(),
+                activation: act,
+                ..ModelConfig::default()
+            };
+            let tc = TrainConfig {
+                max_epochs: 1,
+                val_fraction: 0.0,
+                ..TrainConfig::default()
+            };
+            let (mut m, _) = LeapModel::train(&p.scheme, &data, &cfg, &tc, &NoProgress).unwrap();
+            m.build_ensemble(&EnsembleConfig {
+                n_samples: 500,
+                k: 30,
+                n_restarts: 1,
+                ..EnsembleConfig::default()
+            })
+            .unwrap();
+            let ens = m.ensemble().unwrap().clone();
+            for n in [1usize, 7, 2500] {
+                let win = p.recording("w", vec![false; 6], n, 8);
+                let x = build_inputs(&win.poses, None, 0, &m.input_norm, "test").unwrap();
+                let mut want = vec![0.0f32; ens.k * n * 6];
+                EnsembleBuffers::gemm_path(&m, n, ens.k)
+                    .run(&m, &x, n, &ens.centroids, ens.k, &mut want);
+                let mut got = vec![f32::NAN; ens.k * n * 6];
+                EnsembleBuffers::new(&m, n, ens.k).run(&m, &x, n, &ens.centroids, ens.k, &mut got);
+                let scale = want.iter().fold(0.0f32, |a, v| a.max(v.abs()));
+                for (i, (g, w)) in got.iter().zip(&want).enumerate() {
+                    assert!(
+                        (g - w).abs() <= 1e-5 * scale,
+                        "{hidden:?} {act:?}, n {n}, output {i}: {g} vs {w}"
+                    );
+                }
+            }
+        }
     }
 
     #[test]

@@ -22,6 +22,9 @@
 pub mod adapt;
 pub mod baselines;
 pub mod bundle;
+mod dense;
+#[doc(hidden)]
+pub use dense::set_packed_kernel;
 pub mod diagnose;
 pub mod ensemble;
 pub mod error;
