@@ -7,7 +7,8 @@
 //! The ensemble forward pass exploits that z enters only the first layer: its
 //! pre-activation is `W1x x_n + b1 + W1z z_i`, so `W1x x_n + b1` is computed
 //! once for the window, each member adds its own vector `W1z z_i`, and the
-//! remaining layers run as one matmul over N*K rows (in chunks).
+//! remaining layers run over N*K rows, tile by tile through every layer on the
+//! packed kernel of `crate::dense` (AVX2 CPUs), else chunk by chunk with `gemm`.
 //!
 //! The solve forms the K x K Gram matrix of each `Y_c` in f64 (one matmul), takes
 //! its symmetric eigendecomposition and solves through it ([`Solver::NormalEquations`],
@@ -1048,8 +1049,14 @@ mod tests {
                 let win = p.recording("w", vec![false; 6], n, 8);
                 let x = build_inputs(&win.poses, None, 0, &m.input_norm, "test").unwrap();
                 let mut want = vec![0.0f32; ens.k * n * 6];
-                EnsembleBuffers::gemm_path(&m, n, ens.k)
-                    .run(&m, &x, n, &ens.centroids, ens.k, &mut want);
+                EnsembleBuffers::gemm_path(&m, n, ens.k).run(
+                    &m,
+                    &x,
+                    n,
+                    &ens.centroids,
+                    ens.k,
+                    &mut want,
+                );
                 let mut got = vec![f32::NAN; ens.k * n * 6];
                 EnsembleBuffers::new(&m, n, ens.k).run(&m, &x, n, &ens.centroids, ens.k, &mut got);
                 let scale = want.iter().fold(0.0f32, |a, v| a.max(v.abs()));

@@ -140,7 +140,7 @@ impl PackedLayers {
             } else {
                 None
             };
-            // SAFETY: `new` checked the CPU features `dense_avx2` needs; the
+            // SAFETY: `new` checked the CPU features `avx2::dense` needs; the
             // assert bounds the rows read from `a` and written to `b`.
             #[cfg(target_arch = "x86_64")]
             unsafe {
@@ -223,17 +223,35 @@ mod avx2 {
         for p in 0..n.div_ceil(pw) {
             let panel = layer.panels.as_ptr().add(p * k * pw);
             let mut acc = [[_mm256_setzero_ps(); NV]; M];
-            for kk in 0..k {
-                let mut bv = [_mm256_setzero_ps(); NV];
-                for (v, b) in bv.iter_mut().enumerate() {
-                    *b = _mm256_loadu_ps(panel.add(kk * pw + v * 8));
-                }
-                for (r, accr) in acc.iter_mut().enumerate() {
-                    let a = _mm256_broadcast_ss(&*xp.add(r * k + kk));
-                    for (c, b) in accr.iter_mut().zip(&bv) {
-                        *c = _mm256_fmadd_ps(a, *b, *c);
+            // One input column: NV panel loads, M broadcasts, M x NV FMAs.
+            macro_rules! step {
+                ($kk:expr) => {{
+                    let kk = $kk;
+                    let mut bv = [_mm256_setzero_ps(); NV];
+                    for (v, b) in bv.iter_mut().enumerate() {
+                        *b = _mm256_loadu_ps(panel.add(kk * pw + v * 8));
                     }
-                }
+                    for (r, accr) in acc.iter_mut().enumerate() {
+                        let a = _mm256_broadcast_ss(&*xp.add(r * k + kk));
+                        for (c, b) in accr.iter_mut().zip(&bv) {
+                            *c = _mm256_fmadd_ps(a, *b, *c);
+                        }
+                    }
+                }};
+            }
+            // Unrolled by four, so that the loop's own instructions do not share
+            // the front end with the FMAs at every column.
+            let mut kk = 0;
+            while kk + 4 <= k {
+                step!(kk);
+                step!(kk + 1);
+                step!(kk + 2);
+                step!(kk + 3);
+                kk += 4;
+            }
+            while kk < k {
+                step!(kk);
+                kk += 1;
             }
             let bias = layer.bias.as_ptr().add(p * pw);
             let cols = pw.min(n - p * pw);
