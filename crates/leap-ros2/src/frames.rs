@@ -11,18 +11,29 @@ use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion, Vector3};
 
 /// Pose from a ROS translation + quaternion; `None` when any value is not
 /// finite or the quaternion is (near) zero, so bad messages are dropped, not used.
+/// A non-unit quaternion is normalised, as the rotation it scales.
 pub fn pose_from_parts(t: &msgs::Vector3, q: &msgs::Quaternion) -> Option<Pose> {
     let vals = [t.x, t.y, t.z, q.x, q.y, q.z, q.w];
     if vals.iter().any(|v| !v.is_finite()) {
         return None;
     }
-    let quat = Quaternion::new(q.w, q.x, q.y, q.z);
-    if quat.norm() < 1e-6 {
+    // Divided by its largest component first: the plain norm of a finite
+    // quaternion with components above ~1e154 overflows to inf, and dividing by
+    // it gave the zero quaternion, a "rotation" that scales everything to zero
+    // (found by the soak test, tests/soak.rs).
+    let m = [q.w, q.x, q.y, q.z]
+        .iter()
+        .fold(0.0f64, |a, v| a.max(v.abs()));
+    if m == 0.0 {
+        return None;
+    }
+    let scaled = Quaternion::new(q.w / m, q.x / m, q.y / m, q.z / m);
+    if m * scaled.norm() < 1e-6 {
         return None;
     }
     Some(Isometry3::from_parts(
         Translation3::new(t.x, t.y, t.z),
-        UnitQuaternion::from_quaternion(quat),
+        UnitQuaternion::from_quaternion(scaled),
     ))
 }
 
@@ -89,5 +100,32 @@ mod tests {
             w: 0.0,
         };
         assert!(pose_from_parts(&t, &zero).is_none());
+    }
+
+    #[test]
+    fn non_unit_quaternions_are_the_rotation_they_scale() {
+        let p = Isometry3::new(Vector3::new(0.01, -0.02, 0.1), Vector3::new(0.2, -0.1, 0.7));
+        let (t, q) = parts_from_pose(&p);
+        for s in [1e-5, 0.5, 3.0, 1e3, 1e160, 1e200, 1e300] {
+            let qs = msgs::Quaternion {
+                x: q.x * s,
+                y: q.y * s,
+                z: q.z * s,
+                w: q.w * s,
+            };
+            let back = pose_from_parts(&t, &qs).unwrap();
+            let err = (back.to_homogeneous() - p.to_homogeneous()).norm();
+            assert!(err < 1e-12, "scale {s:e}: error {err:e}");
+        }
+        // Below the 1e-6 floor (and where the squares underflow): dropped.
+        for s in [1e-7, 1e-170] {
+            let qs = msgs::Quaternion {
+                x: q.x * s,
+                y: q.y * s,
+                z: q.z * s,
+                w: q.w * s,
+            };
+            assert!(pose_from_parts(&t, &qs).is_none(), "scale {s:e}");
+        }
     }
 }
