@@ -233,6 +233,11 @@ pub struct CampaignArgs {
     /// File format of the recordings.
     #[arg(long, value_enum, default_value_t = FormatArg::Bin)]
     pub format: FormatArg,
+    /// HSA catalogue to follow instead of the paper's embedded table: measurements.json, a
+    /// file with its `rows`, or a bare array of rows (hsa, damages in printed numbering,
+    /// repaired).
+    #[arg(long)]
+    pub catalogue: Option<PathBuf>,
 }
 
 #[derive(Debug, Args)]

@@ -247,10 +247,23 @@ fn parse_number(text: &str) -> Result<f64, String> {
 /// columns are ignored).
 pub fn read_wrist_csv(path: &Path) -> Result<Vec<WristSegment>, DataError> {
     let file = std::fs::File::open(path).map_err(|e| DataError::io(path, e))?;
+    read_wrist_csv_from(std::io::BufReader::new(file), path)
+}
+
+/// [`read_wrist_csv`] of a file already in memory (a fuzzer's input), with the
+/// same checks; `name` only names the file in errors.
+pub fn read_wrist_csv_bytes(bytes: &[u8], name: &Path) -> Result<Vec<WristSegment>, DataError> {
+    read_wrist_csv_from(bytes, name)
+}
+
+fn read_wrist_csv_from<R: std::io::Read>(
+    input: R,
+    path: &Path,
+) -> Result<Vec<WristSegment>, DataError> {
     let mut reader = csv::ReaderBuilder::new()
         .has_headers(true)
         .flexible(false)
-        .from_reader(std::io::BufReader::new(file));
+        .from_reader(input);
     let csv_err = |e: csv::Error| DataError::Csv {
         path: path.to_path_buf(),
         line: e.position().map(|p| p.line()),

@@ -104,6 +104,25 @@ pub fn embedded_catalogue() -> Vec<CatalogueEntry> {
     .expect("the embedded catalogue is checked by the crate's tests")
 }
 
+/// The rows as a catalogue file (`{"rows": [...]}`) in the printed numbering, as
+/// the paper's table and [`load_catalogue`] have it: reads back to `entries`.
+pub fn catalogue_to_json(entries: &[CatalogueEntry]) -> String {
+    let rows: Vec<serde_json::Value> = entries
+        .iter()
+        .map(|e| {
+            serde_json::json!({
+                "hsa": e.hsa,
+                "damages": e.damages.iter().map(|c| c.catalogue_notation()).collect::<Vec<_>>(),
+                "repaired": e.repaired,
+            })
+        })
+        .collect();
+    let mut text = serde_json::to_string_pretty(&serde_json::json!({ "rows": rows }))
+        .expect("a JSON value always serialises");
+    text.push('\n');
+    text
+}
+
 fn parse_catalogue_json(text: &str, path: &Path) -> Result<Vec<CatalogueEntry>, CatalogueError> {
     let value: serde_json::Value =
         serde_json::from_str(text).map_err(|source| CatalogueError::Json {
@@ -115,6 +134,7 @@ fn parse_catalogue_json(text: &str, path: &Path) -> Result<Vec<CatalogueEntry>, 
         .or_else(|| value.get("rows"))
         .or(Some(&value))
         .and_then(|v| v.as_array())
+        .filter(|rows| !rows.is_empty())
         .ok_or_else(|| CatalogueError::NoRows {
             path: path.to_path_buf(),
         })?;
@@ -134,6 +154,15 @@ fn parse_catalogue_json(text: &str, path: &Path) -> Result<Vec<CatalogueEntry>, 
                 source,
             }
         })?;
+        // The campaign names recordings after the catalogue's HSA, so a number
+        // used twice would make two physical HSAs one.
+        if let Some(first) = out.iter().position(|e: &CatalogueEntry| e.hsa == raw.hsa) {
+            return Err(CatalogueError::BadRow {
+                path: path.to_path_buf(),
+                row: i + 1,
+                message: format!("HSA {} is already row {}", raw.hsa, first + 1),
+            });
+        }
         out.push(CatalogueEntry {
             hsa: raw.hsa,
             damages,
@@ -215,6 +244,15 @@ mod tests {
     }
 
     #[test]
+    fn written_catalogue_reads_back_the_same() {
+        let table = embedded_catalogue();
+        let text = catalogue_to_json(&table);
+        assert_eq!(catalogue_from_json_str(&text).unwrap(), table);
+        // Printed numbering: canonical burn zone 2 of strut A is printed "B A3".
+        assert!(text.contains("\"B A3\""), "{text}");
+    }
+
+    #[test]
     fn bad_rows_name_file_and_row() {
         let e = catalogue_from_json_str(
             r#"[{"hsa": 1, "damages": ["VC A1"]}, {"hsa": 2, "damages": ["VC A9"]}]"#,
@@ -236,6 +274,19 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("no rows"), "{e}");
+        let e = catalogue_from_json_str(r#"{"rows": []}"#)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("no rows"), "{e}");
+        let e = catalogue_from_json_str(
+            r#"[{"hsa": 3, "damages": ["VC A1"]}, {"hsa": 3, "damages": ["VC A2"]}]"#,
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(
+            e.contains("row 2") && e.contains("HSA 3 is already row 1"),
+            "{e}"
+        );
         let e = load_catalogue(Path::new("/nonexistent/measurements.json"))
             .unwrap_err()
             .to_string();

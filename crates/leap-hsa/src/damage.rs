@@ -310,6 +310,16 @@ impl DamageCoordinate {
     pub fn parse_catalogue(token: &str) -> Result<DamageCoordinate, DamageError> {
         parse_token(token, Numbering::Catalogue)
     }
+
+    /// The token in the catalogue's numbering (burn zones printed 1-3), so that
+    /// [`DamageCoordinate::parse_catalogue`] reads it back as this coordinate.
+    pub fn catalogue_notation(&self) -> String {
+        let printed = match self.kind {
+            DamageKind::Burn => self.level + 1,
+            _ => self.level,
+        };
+        format!("{} {}{}", self.kind.code(), self.strut.letter(), printed)
+    }
 }
 
 impl fmt::Display for DamageCoordinate {

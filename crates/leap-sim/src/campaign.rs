@@ -45,7 +45,8 @@ use std::sync::atomic::{AtomicBool, Ordering};
 
 use leap_data::{create_writer, write_atomic, Format, Segment};
 use leap_hsa::{
-    embedded_catalogue, DamageCoordinate, DamageKind, DamageState, Handedness, HsaSpec, Specimen,
+    embedded_catalogue, CatalogueEntry, DamageCoordinate, DamageKind, DamageState, Handedness,
+    HsaSpec, Specimen,
 };
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -219,7 +220,13 @@ fn draw_distinct(
 /// doc for the rule). A `scale` that is not finite and positive gives a plan that
 /// [`CampaignPlan::validate`] (and so every runner) rejects.
 pub fn campaign_plan(scale: f64, seed: u64) -> CampaignPlan {
-    let catalogue = embedded_catalogue();
+    campaign_plan_from(&embedded_catalogue(), scale, seed)
+}
+
+/// [`campaign_plan`] from another HSA catalogue (a lab's own table, loaded with
+/// [`leap_hsa::load_catalogue`]); conditions the table does not fill are drawn
+/// as for the paper's.
+pub fn campaign_plan_from(catalogue: &[CatalogueEntry], scale: f64, seed: u64) -> CampaignPlan {
     let per_hsa = |minutes: f64, hsas: usize| {
         let s = minutes * 60.0 * scale / hsas as f64;
         if s.is_finite() {

@@ -33,8 +33,9 @@ pub mod tracing;
 pub mod wrist;
 
 pub use campaign::{
-    campaign_plan, campaign_segments, campaign_segments_with_progress, run_campaign, CampaignItem,
-    CampaignManifest, CampaignPlan, Condition, ManifestItem, Role, CAMPAIGN_HANDEDNESS,
+    campaign_plan, campaign_plan_from, campaign_segments, campaign_segments_with_progress,
+    run_campaign, CampaignItem, CampaignManifest, CampaignPlan, Condition, ManifestItem, Role,
+    CAMPAIGN_HANDEDNESS,
 };
 pub use error::SimError;
 pub use events::{DamageAction, DamageEvent, DamageSchedule, Stage, BURN_RAMP_S};

@@ -317,7 +317,13 @@ pub fn damage_schedule(text: &str) -> Result<leap_sim::DamageSchedule> {
 
 pub fn campaign(args: CampaignArgs) -> Result<()> {
     let scale = crate::cli::parse_scale(&args.scale)?;
-    let plan = leap_sim::campaign_plan(scale, args.seed);
+    let plan = match &args.catalogue {
+        Some(path) => {
+            let table = leap_hsa::load_catalogue(path).context("--catalogue")?;
+            leap_sim::campaign_plan_from(&table, scale, args.seed)
+        }
+        None => leap_sim::campaign_plan(scale, args.seed),
+    };
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating campaign directory {}", args.out.display()))?;
     let progress = CliProgress::new();
