@@ -13,15 +13,19 @@ use leap_bag::cdr::{
     TransformStamped, Vector3, Wrench, WrenchStamped,
 };
 use leap_bag::{export_bag, ExportConfig};
+use leap_data::wrist::{write_wrist_csv, HsaLabel, WristSegment};
 use leap_data::{write_segments, Format, Segment};
 use leap_fuzz_checks::bag::{TOPICS_POSE_TOPIC, TOPICS_TF, TOPICS_TF_SERVO};
 use leap_fuzz_checks::method::join_bundle;
+use leap_hsa::{catalogue_to_json, embedded_catalogue, EMBEDDED_CATALOGUE_JSON};
 use leap_mechanism::Mechanism;
 use leap_method::synthetic::SyntheticProblem;
 use leap_method::{
     adapt_guarded, Activation, EnsembleConfig, GuardConfig, LeapModel, ModelConfig, NoProgress,
     TrainConfig, Window,
 };
+use leap_ros2::online::OnlineNodeConfig;
+use leap_ros2::NodeConfig;
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3 as NaVector3};
 
 fn segment(specimen: &str, damage: &str, n: usize, servo: bool, phase: f64) -> Segment {
@@ -38,6 +42,33 @@ fn segment(specimen: &str, damage: &str, n: usize, servo: bool, phase: f64) -> S
         if let Some(v) = s.servo_rad.as_mut() {
             v.push(0.5 * (t + phase).sin());
         }
+    }
+    s
+}
+
+/// A wrist segment of `n` rows at 100 Hz; slot 1 carries `damage`.
+fn wrist_segment(slots: usize, damage: &str, n: usize, phase: f64) -> WristSegment {
+    let mut s = WristSegment {
+        hsas: (0..slots)
+            .map(|i| HsaLabel {
+                specimen: format!("hsa{i}"),
+                damage: if i == 1 { damage.into() } else { String::new() },
+                repairs: String::new(),
+            })
+            .collect(),
+        ..WristSegment::default()
+    };
+    for i in 0..n {
+        let t = i as f64 / 100.0 + phase;
+        s.t_s.push(t);
+        s.t_base_platform.push(Isometry3::from_parts(
+            Translation3::new(0.002 * t.sin(), -0.001 * t, 0.12),
+            UnitQuaternion::from_axis_angle(&NaVector3::y_axis(), 0.2 * t.cos()),
+        ));
+        s.servo_rad
+            .push((0..slots).map(|k| 0.3 * (t + k as f64).sin()).collect());
+        s.base_wrench
+            .push([0.5 * t, -1.0, 4.0 + t, 0.01, -0.02 * t, 0.003]);
     }
     s
 }
@@ -217,6 +248,22 @@ fn main() {
     }
     let node = std::fs::read(root.join("crates/leap-ros2/examples/node.toml")).expect("node.toml");
     put(&root, "node_config", "example_node.toml", &node);
+    let wrist_node =
+        std::fs::read(root.join("crates/leap-ros2/examples/wrist.toml")).expect("wrist.toml");
+    put(&root, "node_config", "example_wrist.toml", &wrist_node);
+    // The examples leave `[online]` out; the same configurations with it, as
+    // the node's own serialiser writes them.
+    for (name, bytes) in [
+        ("node_online.toml", &node),
+        ("wrist_online.toml", &wrist_node),
+    ] {
+        let text = std::str::from_utf8(bytes).expect("UTF-8 example");
+        let mut cfg = NodeConfig::from_toml_str(text, Path::new(name)).expect("example config");
+        cfg.online = Some(OnlineNodeConfig::default());
+        let written = toml::to_string(&cfg).expect("node config serialises");
+        NodeConfig::from_toml_str(&written, Path::new(name)).expect("written config reads");
+        put(&root, "node_config", name, written.as_bytes());
+    }
     let wrist = std::fs::read(root.join("crates/leap-mechanism/examples/paper_wrist.toml"))
         .expect("paper_wrist.toml");
     put(&root, "mechanism_file", "paper_wrist.toml", &wrist);
@@ -243,6 +290,45 @@ fn main() {
             &format!("damage_{i}.txt"),
             d.as_bytes(),
         );
+    }
+
+    // The HSA catalogue: the embedded table as printed, as the writer prints it,
+    // inside measurements.json's nesting, and a bare array of a few rows.
+    put(
+        &root,
+        "catalogue_file",
+        "embedded.json",
+        EMBEDDED_CATALOGUE_JSON.as_bytes(),
+    );
+    let table = embedded_catalogue();
+    let written = catalogue_to_json(&table);
+    put(&root, "catalogue_file", "written.json", written.as_bytes());
+    let rows: serde_json::Value = serde_json::from_str(&written).expect("written catalogue");
+    let nested = serde_json::json!({ "seed_paper": { "hsa_catalogue": { "rows": rows["rows"] } } });
+    put(
+        &root,
+        "catalogue_file",
+        "measurements_shape.json",
+        serde_json::to_string_pretty(&nested).unwrap().as_bytes(),
+    );
+    let few: Vec<_> = rows["rows"].as_array().unwrap()[..4].to_vec();
+    put(
+        &root,
+        "catalogue_file",
+        "bare_rows.json",
+        serde_json::to_string(&few).unwrap().as_bytes(),
+    );
+
+    // Wrist recordings from the wrist writer: the paper's six slots over two
+    // segments (a damage appears), and a two-slot mechanism.
+    for (name, slots) in [("six_slots.csv", 6), ("two_slots.csv", 2)] {
+        let segs = [
+            wrist_segment(slots, "", 5, 0.0),
+            wrist_segment(slots, "VC A1", 4, 0.1),
+        ];
+        let p = dir.path().join(name);
+        write_wrist_csv(&p, &segs).expect("seed wrist CSV");
+        put(&root, "wrist_csv", name, &std::fs::read(&p).unwrap());
     }
 
     // A tiny trained model (synthetic scheme), its bundle, and its weights.

@@ -1,12 +1,15 @@
 //! Checks for the text inputs people edit by hand: TOPICS.toml (leap-bag), the
 //! node configuration (leap-ros2), the mechanism file (leap-mechanism) and the
-//! damage notation (leap-hsa).
+//! damage notation and the HSA catalogue file (leap-hsa).
 
 use std::path::Path;
 use std::str::FromStr;
 
 use leap_bag::TopicsConfig;
-use leap_hsa::{DamageCoordinate, DamageState, DAMAGE_DIM};
+use leap_hsa::{
+    catalogue_from_json_str, catalogue_to_json, DamageCoordinate, DamageState, DAMAGE_DIM,
+    MAX_DAMAGES,
+};
 use leap_mechanism::Mechanism;
 use leap_ros2::NodeConfig;
 
@@ -46,13 +49,73 @@ pub fn topics_toml(data: &[u8]) {
     }
 }
 
-/// The node's TOML configuration: no panic; what is accepted round-trips.
+/// The node's TOML configuration: no panic; what is accepted round-trips. The
+/// seeds hold `[[actuators]]`, `[wrist]` (with payloads) and `[online]`, and a
+/// configuration that validates must also resolve every topic name and give the
+/// online settings it was validated with, which is what the node does next.
 pub fn node_config(data: &[u8]) {
     if let Some(t) = text(data) {
         toml_round_trip("node config", t, |s| {
             NodeConfig::from_toml_str(s, Path::new("fuzz-node.toml")).map_err(|e| e.to_string())
         });
+        if let Ok(cfg) = NodeConfig::from_toml_str(t, Path::new("fuzz-node.toml")) {
+            for (key, topic) in cfg.topic_names() {
+                cfg.resolve(&topic)
+                    .unwrap_or_else(|e| panic!("node config: {key} validated, then fails: {e}"));
+            }
+            if let Some(o) = &cfg.online {
+                o.online_config()
+                    .validate()
+                    .unwrap_or_else(|e| panic!("node config: [online] validated, then fails: {e}"));
+            }
+            if let Some(w) = &cfg.wrist {
+                let m = w.load_mechanism().unwrap_or_else(|e| {
+                    panic!("node config: [wrist] validated, then its mechanism fails: {e}")
+                });
+                assert_eq!(
+                    w.servo.joints.len(),
+                    m.actuator_count(),
+                    "node config: [wrist] accepted with a joint count that is not the slot count"
+                );
+            }
+        }
     }
+}
+
+/// The HSA catalogue file (`load_catalogue`: `measurements.json`, `{"rows"}`
+/// or a bare array): no panic, bounded allocation; every entry keeps the
+/// damage invariants; what is accepted writes back (`catalogue_to_json`, the
+/// printed numbering) and reads again to the same entries.
+pub fn catalogue_file(data: &[u8]) {
+    let Some(t) = text(data) else { return };
+    let Ok(entries) = bounded("HSA catalogue", t.len(), text_limit(t.len()), || {
+        catalogue_from_json_str(t)
+    }) else {
+        return;
+    };
+    for e in &entries {
+        assert!(
+            e.damages.len() <= MAX_DAMAGES,
+            "HSA {}: {} damages",
+            e.hsa,
+            e.damages.len()
+        );
+        let v = e.damages.to_vector();
+        assert_eq!(
+            v.iter().filter(|b| **b).count(),
+            e.damages.len(),
+            "HSA {}",
+            e.hsa
+        );
+    }
+    let written = catalogue_to_json(&entries);
+    let back = catalogue_from_json_str(&written).unwrap_or_else(|e| {
+        panic!("HSA catalogue: accepted, written, then refused: {e}\n{written}")
+    });
+    assert_eq!(
+        back, entries,
+        "HSA catalogue: read -> write -> read differs"
+    );
 }
 
 /// The mechanism file: no panic; what is accepted writes out

@@ -1,7 +1,8 @@
-//! Checks for the dataset readers of leap-data: CSV and `.leapbin`.
+//! Checks for the dataset readers of leap-data: CSV, `.leapbin` and the wrist CSV.
 
 use std::path::Path;
 
+use leap_data::wrist::{read_wrist_csv, read_wrist_csv_bytes, write_wrist_csv};
 use leap_data::{read_dataset, read_dataset_bytes, write_segments, Format, Segment};
 
 use crate::alloc::bounded;
@@ -85,5 +86,29 @@ pub fn leapbin_damage_is_refused(data: &[u8], seed: u64) {
         r.is_err(),
         ".leapbin with byte {at} of {} changed read without an error",
         data.len()
+    );
+}
+
+/// Any bytes as a wrist CSV (`leap_data::wrist`): no panic, bounded allocation;
+/// what reads writes back (`write_wrist_csv`) and reads again to the same
+/// segments, bit for bit (the writer prints the shortest round-tripping floats).
+pub fn wrist_csv(data: &[u8]) {
+    let Ok(segments) = bounded("wrist CSV", data.len(), dataset_limit(data.len()), || {
+        read_wrist_csv_bytes(data, Path::new("fuzz-wrist.csv"))
+    }) else {
+        return;
+    };
+    if segments.is_empty() {
+        return; // a header alone: nothing to write back
+    }
+    let path = scratch_path("round-trip-wrist.csv");
+    write_wrist_csv(&path, &segments)
+        .unwrap_or_else(|e| panic!("wrist CSV: accepted on read, refused on write: {e}"));
+    let back = read_wrist_csv(&path)
+        .unwrap_or_else(|e| panic!("wrist CSV: written, not readable back: {e}"));
+    let _ = std::fs::remove_file(&path);
+    assert_eq!(
+        back, segments,
+        "wrist CSV: written and read back, the segments differ"
     );
 }

@@ -33,6 +33,7 @@ pub type Check = fn(&[u8]);
 pub const TARGETS: &[(&str, Check)] = &[
     ("dataset_csv", dataset::dataset_csv),
     ("dataset_leapbin", dataset::dataset_leapbin),
+    ("wrist_csv", dataset::wrist_csv),
     ("mcap_import", bag::mcap_import),
     ("cdr_wrench_stamped", bag::cdr_wrench_stamped),
     ("cdr_pose_stamped", bag::cdr_pose_stamped),
@@ -43,6 +44,7 @@ pub const TARGETS: &[(&str, Check)] = &[
     ("node_config", config::node_config),
     ("mechanism_file", config::mechanism_file),
     ("damage_notation", config::damage_notation),
+    ("catalogue_file", config::catalogue_file),
     ("weights_json", method::weights_json),
     ("model_bundle", method::model_bundle),
 ];

@@ -76,6 +76,7 @@ macro_rules! replay_tests {
 replay_tests!(
     dataset_csv,
     dataset_leapbin,
+    wrist_csv,
     mcap_import,
     cdr_wrench_stamped,
     cdr_pose_stamped,
@@ -86,6 +87,7 @@ replay_tests!(
     node_config,
     mechanism_file,
     damage_notation,
+    catalogue_file,
     weights_json,
     model_bundle,
 );

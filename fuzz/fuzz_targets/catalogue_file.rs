@@ -1,0 +1,10 @@
+//! Fuzz target `catalogue_file`: runs `leap_fuzz_checks::config::catalogue_file` (the property is documented there)
+//! on every input, with the allocation-bounding allocator installed.
+#![no_main]
+
+use libfuzzer_sys::fuzz_target;
+
+#[global_allocator]
+static ALLOC: leap_fuzz_checks::alloc::PeakAlloc = leap_fuzz_checks::alloc::PeakAlloc;
+
+fuzz_target!(|data: &[u8]| leap_fuzz_checks::config::catalogue_file(data));
