@@ -1667,10 +1667,10 @@ fn fixtures(p: &Path) {
         .take(400)
         .map(|(i, l)| {
             if i == 200 {
-                let f: Vec<&str> = l.split(',').collect();
-                let mut g: Vec<String> = f.iter().map(|s| s.to_string()).collect();
-                for c in 1..14 {
-                    g[c] = "NaN".into();
+                // Every number of the row but its time.
+                let mut g: Vec<String> = l.split(',').map(|s| s.to_string()).collect();
+                for v in g.iter_mut().take(14).skip(1) {
+                    *v = "NaN".into();
                 }
                 g.join(",") + "\n"
             } else {
