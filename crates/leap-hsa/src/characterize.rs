@@ -147,6 +147,12 @@ pub struct Characterization {
     pub rest_length_vs_twist: Vec<LengthAtTwist>,
     pub fitted: Fitted,
     pub paper: PaperReference,
+    /// Buckling from the reference's eigenproblem beside the production formula.
+    pub buckling: Vec<BucklingRow>,
+    /// Production model against the nonlinear reference (filled by the caller
+    /// that has the recordings' motions: `leap sim characterize`).
+    pub reference_error: Option<ReferenceError>,
+    pub reference_check: Option<ReferenceCheck>,
     /// Failures (a model that could not be built), if any.
     pub errors: Vec<String>,
 }
@@ -230,6 +236,92 @@ pub fn measure_kz_in_holder(model: &HsaModel, twist: f64, k_holder: f64) -> f64 
         model.wrench_quasi_static_near(&pose, 0.0, twist + phi)[2]
     };
     (fz_at(MEASURE_STROKE_M) - fz_at(-MEASURE_STROKE_M)) / (2.0 * MEASURE_STROKE_M)
+}
+
+/// The damage of the reference checks' burned specimen: a burn at a seeded
+/// random strut and zone.
+pub fn random_burn(seed: u64) -> DamageCoordinate {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0xB0B_0B0B);
+    let strut = [Strut::A, Strut::B, Strut::C][rng.random_range(0..3usize)];
+    DamageCoordinate {
+        kind: DamageKind::Burn,
+        strut,
+        level: rng.random_range(0..3u8),
+    }
+}
+
+/// The four HSAs the production model is checked against the reference on:
+/// specimen 0 of a characterisation run (seed `seed`) intact, with its one
+/// vertical cut, burned, and with the cut glued.
+pub fn reference_cases(seed: u64) -> [(&'static str, HsaSpec); 4] {
+    let s_seed = specimen_seed(seed, 0);
+    let cut = random_vertical_cut(s_seed);
+    let intact = HsaSpec::intact(Specimen::Seeded(s_seed));
+    let mut cut_spec = intact.clone();
+    cut_spec.damage = DamageState::from_coordinates([cut]).expect("one coordinate");
+    let mut rep_spec = cut_spec.clone();
+    rep_spec.repairs = vec![cut];
+    let mut burn_spec = intact.clone();
+    burn_spec.damage =
+        DamageState::from_coordinates([random_burn(s_seed)]).expect("one coordinate");
+    [
+        ("intact", intact),
+        ("one_vertical_cut", cut_spec),
+        ("burned", burn_spec),
+        ("repaired", rep_spec),
+    ]
+}
+
+/// The buckling load of the reference's eigenproblem beside the production
+/// model's formula, for one HSA.
+#[derive(Clone, Debug, Serialize)]
+pub struct BucklingRow {
+    pub case: String,
+    pub damage: String,
+    /// Weakest mode of `(K0 + lambda K_sigma) phi = 0`, top clamped [N].
+    pub reference_n: f64,
+    /// The production model's `4 pi^2 EI / L^2` from the condensed stiffness [N].
+    pub production_formula_n: f64,
+    /// Height of the mode's largest translation (0 base, 1 top).
+    pub mode_peak_height: f64,
+}
+
+/// Relative RMS error per wrench component `[fx, fy, fz, tx, ty, tz]` of the
+/// production model against the nonlinear reference, over recorded poses.
+#[derive(Clone, Debug, Serialize)]
+pub struct ReferenceError {
+    pub intact: [f64; 6],
+    pub one_vertical_cut: [f64; 6],
+    pub burned: [f64; 6],
+    pub repaired: [f64; 6],
+}
+
+/// How [`ReferenceError`] was measured, and the details per HSA.
+#[derive(Clone, Debug, Serialize)]
+pub struct ReferenceCheck {
+    pub seconds: f64,
+    pub pose_hz: f64,
+    pub trajectory_seed: u64,
+    pub cases: Vec<crate::reference::CheckResult>,
+}
+
+/// Buckling of the reference cases (see [`reference_cases`]).
+pub fn buckling_table(seed: u64) -> Result<Vec<BucklingRow>, crate::HsaError> {
+    reference_cases(seed)
+        .iter()
+        .map(|(name, spec)| {
+            let r = crate::reference::ReferenceSolver::new(spec)?;
+            let b = r.buckling()?;
+            let m = HsaModel::build(spec)?;
+            Ok(BucklingRow {
+                case: name.to_string(),
+                damage: spec.damage.to_string(),
+                reference_n: b.critical_load_n,
+                production_formula_n: m.critical_load_n(0.0),
+                mode_peak_height: b.mode_peak_height,
+            })
+        })
+        .collect()
 }
 
 fn random_vertical_cut(seed: u64) -> DamageCoordinate {
@@ -335,6 +427,10 @@ pub fn characterize(specimens: usize, seed: u64) -> Characterization {
         }
         Err(e) => errors.push(format!("ideal specimen: {e}")),
     }
+    let buckling = buckling_table(seed).unwrap_or_else(|e| {
+        errors.push(format!("buckling: {e}"));
+        Vec::new()
+    });
 
     Characterization {
         specimens,
@@ -384,6 +480,9 @@ pub fn characterize(specimens: usize, seed: u64) -> Characterization {
             good_et_al_8_rows_length_change_mm_per_deg: (109.85 - 100.0) / 150.0,
             wrist_travel_mm_per_180_deg: 7.2,
         },
+        buckling,
+        reference_error: None,
+        reference_check: None,
         errors,
     }
 }
@@ -515,6 +614,41 @@ impl Characterization {
             "\nfitted: modulus {:.4e} Pa, wall/strut modulus ratio {:.4}, glue ln-factor N({:.2}, {:.2}), glue spread p {:.2}, specimen spread scale {:.4}",
             f.modulus_pa, f.wall_ratio, f.glue_log_mean, f.glue_log_sd, f.glue_extent_p, f.spread_scale
         );
+        if !self.buckling.is_empty() {
+            let _ = writeln!(
+                s,
+                "\nbuckling under axial compression, top clamped (reference eigenproblem vs production formula)"
+            );
+            for b in &self.buckling {
+                let _ = writeln!(
+                    s,
+                    "  {:<17} {:<8} reference {:>6.2} N  formula {:>6.2} N  ({:+.0}%), mode peaks at {:.0}% of the height",
+                    b.case,
+                    b.damage,
+                    b.reference_n,
+                    b.production_formula_n,
+                    100.0 * (b.production_formula_n / b.reference_n - 1.0),
+                    100.0 * b.mode_peak_height
+                );
+            }
+        }
+        if let (Some(e), Some(c)) = (&self.reference_error, &self.reference_check) {
+            let poses = c.cases.first().map(|c| c.poses).unwrap_or(0);
+            let _ = writeln!(
+                s,
+                "\nproduction vs nonlinear reference, relative RMS error [fx fy fz tx ty tz], {poses} recorded poses each ({} s at {} Hz):",
+                c.seconds, c.pose_hz
+            );
+            for (name, v) in [
+                ("intact", &e.intact),
+                ("one vertical cut", &e.one_vertical_cut),
+                ("burned", &e.burned),
+                ("repaired", &e.repaired),
+            ] {
+                let row: Vec<String> = v.iter().map(|x| format!("{:>6.1}%", 100.0 * x)).collect();
+                let _ = writeln!(s, "  {:<17} {}", name, row.join(" "));
+            }
+        }
         for e in &self.errors {
             let _ = writeln!(s, "error: {e}");
         }

@@ -79,7 +79,7 @@ pub fn beam_local(sec: &Section, l: f64) -> Matrix12 {
 
 /// Rotation whose rows are the local axes: x along the member, y the radial
 /// direction made orthogonal to x, z = x cross y.
-fn local_axes(xa: &Vector3<f64>, xb: &Vector3<f64>) -> Matrix3<f64> {
+pub(crate) fn local_axes(xa: &Vector3<f64>, xb: &Vector3<f64>) -> Matrix3<f64> {
     let ex = (xb - xa).normalize();
     let mid = 0.5 * (xa + xb);
     let mut radial = Vector3::new(mid.x, mid.y, 0.0);
@@ -160,7 +160,7 @@ fn add_block(k: &mut Matrix18, ke: &Matrix12, n0: usize, n1: usize) {
 }
 
 /// Rigid-link transformation of a top node at offset `r` from the master.
-fn rigid_link(r: &Vector3<f64>) -> Matrix6<f64> {
+pub(crate) fn rigid_link(r: &Vector3<f64>) -> Matrix6<f64> {
     let mut t = Matrix6::identity();
     // u_i = u_m - [r]x w_m
     let skew = Matrix3::new(0.0, -r.z, r.y, r.z, 0.0, -r.x, -r.y, r.x, 0.0);

@@ -11,6 +11,7 @@
 //! * [`lattice`]: its geometry and members at one twist of the auxetic path.
 //! * [`frame`]: beam elements, rigid caps, condensation to the 6x6 top stiffness.
 //! * [`model`]: the twin itself, pose in, wrench out, with viscoelastic memory.
+//! * [`reference`]: the nonlinear (corotational) reference solver the model is checked against.
 //! * [`calibration`]: the fitted constants and the procedure that fits them.
 //! * [`characterize`]: the paper's spring-constant measurement on simulated HSAs.
 
@@ -22,6 +23,7 @@ pub mod characterize;
 pub mod frame;
 pub mod lattice;
 pub mod model;
+pub mod reference;
 pub mod spec;
 
 pub use catalogue::*;

@@ -128,6 +128,8 @@ pub enum HsaError {
         twist_deg: f64,
         what: String,
     },
+    #[error("the nonlinear reference of \"{damage}\" found no equilibrium: {what}")]
+    NoEquilibrium { damage: String, what: String },
     #[error("pose is on an ambiguous twist branch: its turn of the top reads as lattice twist {twist_a_deg:.0} deg (elastic energy {energy_a_mj:.2} mJ) or {twist_b_deg:.0} deg ({energy_b_mj:.2} mJ), a turn apart, and neither reading is clearly the lower-energy state; give the twist explicitly (HsaModel::wrench_quasi_static_near) or move the pose away from the overlap")]
     AmbiguousTwist {
         twist_a_deg: f64,

@@ -1,0 +1,321 @@
+//! Equilibrium of the corotational structure: assembly of the residual and
+//! tangent, Newton iterations, and displacement (and load) stepping from the
+//! current state to a prescribed top pose with step cutting.
+//!
+//! A step moves the top nodes to the next pose on the straight path (position
+//! linear, rotation along the shortest arc) and lets Newton find the
+//! interior; the first iteration of each step is then the tangent predictor.
+//! A step whose Newton does not converge (too many iterations, a singular
+//! tangent, an increment turning a node by more than [`MAX_SPIN_RAD`]) is
+//! undone and halved; below [`MIN_STEP`] of the path it is an error, never a
+//! wrench. Steps that converge quickly grow again, so a warm start along a
+//! trajectory usually takes one step per pose.
+
+use nalgebra::{Isometry3, Matrix6, Translation3, UnitQuaternion, Vector3, Vector6};
+
+use super::corotational::{exp_spin, EndState};
+use super::profile::ProfileMatrix;
+use super::structure::{NodeKind, State, Structure};
+use crate::frame;
+
+/// Largest rotation a Newton increment may give a node [rad].
+pub const MAX_SPIN_RAD: f64 = 0.5;
+/// A Newton whose residual grows past this multiple of its first one has
+/// diverged: the step is cut at once instead of iterating on.
+pub const DIVERGENCE_FACTOR: f64 = 1e3;
+/// Smallest step, as a fraction of the path to the target.
+pub const MIN_STEP: f64 = 1.0 / 8192.0;
+
+/// Tolerances and limits of the solve.
+#[derive(Clone, Copy, Debug)]
+pub struct NewtonOptions {
+    /// Residual force [N] (moments count divided by `moment_length_m`).
+    pub tol_n: f64,
+    pub moment_length_m: f64,
+    pub max_iterations: usize,
+    /// First step as a fraction of the path (1: try the whole way at once).
+    pub first_step: f64,
+}
+
+impl Default for NewtonOptions {
+    fn default() -> Self {
+        NewtonOptions {
+            tol_n: 1e-7,
+            moment_length_m: 1e-3,
+            max_iterations: 16,
+            first_step: 1.0,
+        }
+    }
+}
+
+/// What a solve did.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct SolveStats {
+    pub steps: usize,
+    pub cuts: usize,
+    pub iterations: usize,
+    /// Negative pivots of the last tangent (0: a stable equilibrium).
+    pub negative_pivots: usize,
+}
+
+/// Why a solve failed.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SolveFailure {
+    /// How far along the path the last converged step got.
+    pub reached: f64,
+    pub residual_n: f64,
+    pub reason: String,
+}
+
+/// Residual (internal minus external force on the free DOF), the wrench on
+/// the base (about the base origin, lattice frame) and optionally the tangent.
+pub struct Assembly {
+    pub residual: Vec<f64>,
+    pub base_wrench: Vector6<f64>,
+    pub tangent: Option<ProfileMatrix>,
+}
+
+/// Where a node's 6 DOF go: free rows, or the top master through the rigid
+/// link (only when the master is a DOF), or nowhere.
+enum Map {
+    Rows(usize),
+    Master(usize, Matrix6<f64>),
+    None,
+}
+
+fn node_map(st: &Structure, s: &State, i: usize, with_master: bool) -> Map {
+    match st.kind[i] {
+        NodeKind::Free(r) => Map::Rows(r),
+        NodeKind::Top if with_master => Map::Master(
+            st.n_free,
+            frame::rigid_link(&(s.x[i] - s.top.translation.vector)),
+        ),
+        _ => Map::None,
+    }
+}
+
+/// Assemble at state `s`. With `with_master` the top master's 6 DOF follow
+/// the free DOF (linearised rigid link: for the condensed stiffness and the
+/// buckling problem at rest).
+pub fn assemble(st: &Structure, s: &State, tangent: bool, with_master: bool) -> Assembly {
+    let n = st.n_free + if with_master { 6 } else { 0 };
+    let mut residual = vec![0.0; n];
+    let mut k = tangent.then(|| {
+        ProfileMatrix::new(if with_master {
+            st.profile_with_master.clone()
+        } else {
+            st.profile.clone()
+        })
+    });
+    let mut base_wrench = Vector6::zeros();
+    for el in &st.elements {
+        let es = EndState {
+            xa: s.x[el.a],
+            xb: s.x[el.b],
+            ra: s.r[el.a],
+            rb: s.r[el.b],
+        };
+        let (fg, kt) = el.force_and_tangent(&es, tangent);
+        let maps = [
+            node_map(st, s, el.a, with_master),
+            node_map(st, s, el.b, with_master),
+        ];
+        for (bi, node) in [el.a, el.b].into_iter().enumerate() {
+            let f6 = fg.fixed_rows::<6>(6 * bi).into_owned();
+            if st.kind[node] == NodeKind::Base {
+                // the element needs f6 from the support: it loads the base with -f6
+                let f = Vector3::new(f6[0], f6[1], f6[2]);
+                let t = Vector3::new(f6[3], f6[4], f6[5]) + s.x[node].cross(&f);
+                for c in 0..3 {
+                    base_wrench[c] -= f[c];
+                    base_wrench[3 + c] -= t[c];
+                }
+            }
+            match &maps[bi] {
+                Map::Rows(r) => {
+                    for c in 0..6 {
+                        residual[r + c] += f6[c];
+                    }
+                }
+                Map::Master(r, t) => {
+                    let g = t.transpose() * f6;
+                    for c in 0..6 {
+                        residual[r + c] += g[c];
+                    }
+                }
+                Map::None => {}
+            }
+        }
+        if let (Some(k), Some(kt)) = (k.as_mut(), kt) {
+            for bi in 0..2 {
+                for bj in 0..2 {
+                    let (ri, ti) = match &maps[bi] {
+                        Map::Rows(r) => (*r, None),
+                        Map::Master(r, t) => (*r, Some(t)),
+                        Map::None => continue,
+                    };
+                    let (rj, tj) = match &maps[bj] {
+                        Map::Rows(r) => (*r, None),
+                        Map::Master(r, t) => (*r, Some(t)),
+                        Map::None => continue,
+                    };
+                    let mut blk: Matrix6<f64> = kt.fixed_view::<6, 6>(6 * bi, 6 * bj).into_owned();
+                    if let Some(t) = ti {
+                        blk = t.transpose() * blk;
+                    }
+                    if let Some(t) = tj {
+                        blk *= t;
+                    }
+                    for r in 0..6 {
+                        for c in 0..6 {
+                            // the profile holds the lower triangle; (i, j) and
+                            // (j, i) are one entry, so each block gives its lower part
+                            if ri + r >= rj + c {
+                                k.add(ri + r, rj + c, blk[(r, c)]);
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    }
+    for (node, load) in &st.loads {
+        if let NodeKind::Free(r) = st.kind[*node] {
+            for c in 0..6 {
+                residual[r + c] -= s.load_factor * load[c];
+            }
+        }
+    }
+    Assembly {
+        residual,
+        base_wrench,
+        tangent: k,
+    }
+}
+
+fn residual_norm(st: &Structure, r: &[f64], opts: &NewtonOptions) -> f64 {
+    let _ = st;
+    r.iter()
+        .enumerate()
+        .map(|(i, v)| {
+            if i % 6 < 3 {
+                v.abs()
+            } else {
+                v.abs() / opts.moment_length_m
+            }
+        })
+        .fold(0.0, f64::max)
+}
+
+/// Newton iterations at fixed boundary; the number of iterations on success.
+fn newton(
+    st: &Structure,
+    s: &mut State,
+    opts: &NewtonOptions,
+    stats: &mut SolveStats,
+) -> Result<usize, (f64, String)> {
+    let mut last = f64::INFINITY;
+    let mut first = f64::INFINITY;
+    for it in 0..=opts.max_iterations {
+        let asm = assemble(st, s, false, false);
+        let rn = residual_norm(st, &asm.residual, opts);
+        if !rn.is_finite() {
+            return Err((rn, "the residual is not finite".into()));
+        }
+        last = rn;
+        if rn <= opts.tol_n {
+            return Ok(it);
+        }
+        if it == 0 {
+            first = rn;
+        } else if rn > DIVERGENCE_FACTOR * first {
+            return Err((rn, format!("Newton diverged (residual {rn:.2e} N)")));
+        }
+        if it == opts.max_iterations {
+            break;
+        }
+        let mut k = assemble(st, s, true, false).tangent.expect("asked for");
+        match k.factor() {
+            Ok(neg) => stats.negative_pivots = neg,
+            Err(z) => {
+                return Err((
+                    rn,
+                    format!("singular tangent (pivot {} = {:e})", z.row, z.value),
+                ))
+            }
+        }
+        let mut du: Vec<f64> = asm.residual.iter().map(|v| -v).collect();
+        k.solve(&mut du);
+        stats.iterations += 1;
+        for (i, kind) in st.kind.iter().enumerate() {
+            if let NodeKind::Free(r) = *kind {
+                let w = Vector3::new(du[r + 3], du[r + 4], du[r + 5]);
+                if !(w.norm() <= MAX_SPIN_RAD) {
+                    return Err((
+                        rn,
+                        format!("an increment turned a node by {:.2} rad", w.norm()),
+                    ));
+                }
+                s.x[i] += Vector3::new(du[r], du[r + 1], du[r + 2]);
+                s.r[i] = exp_spin(&w) * s.r[i];
+            }
+        }
+    }
+    Err((
+        last,
+        format!("no convergence in {} iterations", opts.max_iterations),
+    ))
+}
+
+/// The pose a fraction `t` of the way from `a` to `b`.
+pub fn interpolate(a: &Isometry3<f64>, b: &Isometry3<f64>, t: f64) -> Isometry3<f64> {
+    let p = a.translation.vector + (b.translation.vector - a.translation.vector) * t;
+    let rel = (b.rotation * a.rotation.inverse()).scaled_axis();
+    let q = UnitQuaternion::from_scaled_axis(rel * t) * a.rotation;
+    Isometry3::from_parts(Translation3::from(p), q)
+}
+
+/// Move the structure from its current state to top pose `target` and load
+/// factor `load_target`, in steps; on failure the state is the last
+/// converged one.
+pub fn solve_to(
+    st: &Structure,
+    s: &mut State,
+    target: &Isometry3<f64>,
+    load_target: f64,
+    opts: &NewtonOptions,
+) -> Result<SolveStats, SolveFailure> {
+    let start = s.top;
+    let load_start = s.load_factor;
+    let mut stats = SolveStats::default();
+    let mut done = 0.0;
+    let mut ds = opts.first_step.clamp(MIN_STEP, 1.0);
+    while done < 1.0 {
+        let t = (done + ds).min(1.0);
+        let saved = s.clone();
+        st.set_top(s, &interpolate(&start, target, t));
+        s.load_factor = load_start + (load_target - load_start) * t;
+        match newton(st, s, opts, &mut stats) {
+            Ok(it) => {
+                stats.steps += 1;
+                done = t;
+                if it <= 4 {
+                    ds = (2.0 * ds).min(1.0);
+                }
+            }
+            Err((residual_n, reason)) => {
+                *s = saved;
+                stats.cuts += 1;
+                ds *= 0.5;
+                if ds < MIN_STEP {
+                    return Err(SolveFailure {
+                        reached: done,
+                        residual_n,
+                        reason,
+                    });
+                }
+            }
+        }
+    }
+    Ok(stats)
+}

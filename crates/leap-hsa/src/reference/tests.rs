@@ -1,0 +1,275 @@
+use nalgebra::{Isometry3, Matrix3, Translation3, UnitQuaternion, Vector3};
+
+use super::buckling::buckling_of_structure;
+use super::corotational::{BeamProps, CoElement};
+use super::newton::{self, NewtonOptions};
+use super::structure::Structure;
+use super::ReferenceSolver;
+use crate::damage::{DamageCoordinate, DamageKind, DamageState, Strut};
+use crate::lattice::{NodeRole, Section};
+use crate::model::{condensed_at, kz_twist_free};
+use crate::spec::{HsaError, HsaSpec, Specimen};
+use crate::HsaModel;
+
+fn with_damage(
+    specimen: Specimen,
+    kind: DamageKind,
+    strut: Strut,
+    level: u8,
+    repair: bool,
+) -> HsaSpec {
+    let c = DamageCoordinate { kind, strut, level };
+    let mut s = HsaSpec::intact(specimen);
+    s.damage = DamageState::from_coordinates([c]).unwrap();
+    if repair {
+        s.repairs = vec![c];
+    }
+    s
+}
+
+fn specs() -> Vec<HsaSpec> {
+    vec![
+        HsaSpec::intact(Specimen::Ideal),
+        with_damage(
+            Specimen::Seeded(7),
+            DamageKind::VerticalCut,
+            Strut::B,
+            3,
+            false,
+        ),
+        with_damage(
+            Specimen::Seeded(7),
+            DamageKind::HorizontalCut,
+            Strut::C,
+            2,
+            false,
+        ),
+        with_damage(Specimen::Seeded(7), DamageKind::Burn, Strut::A, 1, false),
+        with_damage(
+            Specimen::Seeded(7),
+            DamageKind::VerticalCut,
+            Strut::B,
+            3,
+            true,
+        ),
+    ]
+}
+
+#[test]
+fn at_small_displacement_the_reference_condenses_to_frame_rs() {
+    for spec in specs() {
+        let dev = crate::lattice::Deviations::of(spec.specimen);
+        let (kf, _) = condensed_at(&spec, &dev, 0.0, &crate::lattice::Params::default()).unwrap();
+        for segs in [1, 2] {
+            let r = ReferenceSolver::with(
+                &spec,
+                &crate::lattice::Params::default(),
+                &super::structure::StructureOptions {
+                    segments_per_link: segs,
+                },
+            )
+            .unwrap();
+            let kr = r.condensed_stiffness_at_rest().unwrap();
+            for i in 0..6 {
+                for j in 0..6 {
+                    let scale = (kf[(i, i)] * kf[(j, j)]).sqrt();
+                    let e = (kr[(i, j)] - kf[(i, j)]).abs() / scale;
+                    assert!(
+                        e < 1e-6,
+                        "{} ({segs} segments): K[{i}][{j}] {} vs frame.rs {} (relative {e:e})",
+                        spec.damage,
+                        kr[(i, j)],
+                        kf[(i, j)]
+                    );
+                }
+            }
+            // the near-mechanism's twist-free axial stiffness (a cancellation)
+            let (a, b) = (kz_twist_free(&kr), kz_twist_free(&kf));
+            assert!(
+                (a - b).abs() < 1e-6 * b,
+                "{}: twist-free kz {a} vs {b}",
+                spec.damage
+            );
+        }
+    }
+}
+
+/// Tip of an inextensible cantilever under a tip load perpendicular to it
+/// (the elastica): shooting on the clamped end's curvature, RK4 in arc length.
+fn elastica_tip(alpha: f64) -> (f64, f64) {
+    // theta'' = -alpha cos(theta) (s in units of L), theta(0) = 0, theta'(1) = 0
+    let shoot = |k0: f64| -> (f64, f64, f64) {
+        let n = 4000;
+        let h = 1.0 / n as f64;
+        let (mut th, mut k, mut x, mut y) = (0.0f64, k0, 0.0f64, 0.0f64);
+        let f = |th: f64, k: f64| (k, -alpha * th.cos(), th.cos(), th.sin());
+        for _ in 0..n {
+            let a = f(th, k);
+            let b = f(th + 0.5 * h * a.0, k + 0.5 * h * a.1);
+            let c = f(th + 0.5 * h * b.0, k + 0.5 * h * b.1);
+            let d = f(th + h * c.0, k + h * c.1);
+            th += h / 6.0 * (a.0 + 2.0 * b.0 + 2.0 * c.0 + d.0);
+            k += h / 6.0 * (a.1 + 2.0 * b.1 + 2.0 * c.1 + d.1);
+            x += h / 6.0 * (a.2 + 2.0 * b.2 + 2.0 * c.2 + d.2);
+            y += h / 6.0 * (a.3 + 2.0 * b.3 + 2.0 * c.3 + d.3);
+        }
+        (k, x, y)
+    };
+    let (mut lo, mut hi) = (0.0, alpha);
+    for _ in 0..80 {
+        let mid = 0.5 * (lo + hi);
+        if shoot(mid).0 > 0.0 {
+            hi = mid;
+        } else {
+            lo = mid;
+        }
+    }
+    let (_, x, y) = shoot(0.5 * (lo + hi));
+    (x, y)
+}
+
+fn column(n: usize, length: f64, sec: &Section, top_clamped: bool) -> Structure {
+    let x0: Vec<Vector3<f64>> = (0..=n)
+        .map(|i| Vector3::new(0.0, 0.0, length * i as f64 / n as f64))
+        .collect();
+    let mut roles = vec![NodeRole::Interior; n + 1];
+    roles[0] = NodeRole::Base;
+    if top_clamped {
+        roles[n] = NodeRole::Top;
+    }
+    // local y along global x, z = x cross y = -global y ... any right-handed frame
+    let e0 = Matrix3::from_columns(&[Vector3::z(), Vector3::x(), Vector3::y()]);
+    let elements = (0..n)
+        .map(|i| CoElement {
+            a: i,
+            b: i + 1,
+            l0: length / n as f64,
+            e0,
+            props: BeamProps::of(sec),
+        })
+        .collect();
+    let order: Vec<usize> = (0..=n).collect();
+    Structure::new(x0, &roles, elements, Vector3::new(0.0, 0.0, length), &order)
+}
+
+#[test]
+fn a_cantilever_under_a_large_tip_load_follows_the_elastica() {
+    let sec = Section {
+        depth: 1.0e-3,
+        width: 2.0e-3,
+        modulus: 3.0e7,
+    };
+    let length = 0.05;
+    let n = 20;
+    let mut st = column(n, length, &sec, false);
+    let props = BeamProps::of(&sec);
+    // load along x: bends about y, rigidity EI_y (local y = global x -> deflection along local y bends about z)
+    let ei = props.ei_z;
+    for alpha in [1.0, 3.0] {
+        let p = alpha * ei / (length * length);
+        st.loads = vec![(n, [p, 0.0, 0.0, 0.0, 0.0, 0.0])];
+        let mut s = st.rest_state();
+        let top = s.top;
+        let opts = NewtonOptions {
+            first_step: 0.1,
+            ..NewtonOptions::default()
+        };
+        newton::solve_to(&st, &mut s, &top, 1.0, &opts).unwrap();
+        let tip = s.x[n];
+        let (x, y) = elastica_tip(alpha);
+        // elastica: x along the original axis (z here), y the deflection
+        let (ax, ay) = (tip.z / length, tip.x / length);
+        assert!(
+            (ax - x).abs() < 2e-3 && (ay - y).abs() < 2e-3,
+            "alpha {alpha}: tip ({ax:.5}, {ay:.5}) L, elastica ({x:.5}, {y:.5}) L"
+        );
+    }
+}
+
+#[test]
+fn a_clamped_column_buckles_at_the_euler_load() {
+    let sec = Section {
+        depth: 1.0e-3,
+        width: 1.5e-3,
+        modulus: 3.0e7,
+    };
+    let length = 0.04;
+    let props = BeamProps::of(&sec);
+    let euler = 4.0 * std::f64::consts::PI.powi(2) * props.ei_z.min(props.ei_y) / (length * length);
+    let b = buckling_of_structure(&column(8, length, &sec, true)).unwrap();
+    let e = b.critical_load_n / euler - 1.0;
+    assert!(
+        e.abs() < 5e-3,
+        "P_cr {} vs Euler {euler} ({e:+e})",
+        b.critical_load_n
+    );
+}
+
+#[test]
+fn small_motions_give_the_production_models_wrench() {
+    for spec in specs().into_iter().take(2) {
+        let model = HsaModel::build(&spec).unwrap();
+        let mut r = ReferenceSolver::new(&spec).unwrap();
+        let rest = model.rest_pose(0.0, 0.0);
+        let moved = Isometry3::from_parts(
+            Translation3::from(rest.translation.vector + Vector3::new(2e-6, -1e-6, 3e-6)),
+            UnitQuaternion::from_scaled_axis(Vector3::new(1e-5, 2e-5, -3e-5)) * rest.rotation,
+        );
+        let wp = model.wrench_quasi_static_near(&moved, 0.0, 0.0);
+        let wr = r.solve(&moved, 0.0).unwrap();
+        for c in 0..6 {
+            let scale = wp.iter().take(3).map(|v| v.abs()).fold(0.0, f64::max)
+                * if c < 3 { 1.0 } else { 0.01 };
+            assert!(
+                (wp[c] - wr[c]).abs() < 1e-3 * scale,
+                "{}: component {c}: production {} reference {}",
+                spec.damage,
+                wp[c],
+                wr[c]
+            );
+        }
+    }
+}
+
+#[test]
+fn warm_starts_along_a_path_reach_the_same_equilibrium_as_one_solve() {
+    let spec = HsaSpec::intact(Specimen::Ideal);
+    let mut a = ReferenceSolver::new(&spec).unwrap();
+    let mut b = ReferenceSolver::new(&spec).unwrap();
+    let rest = a.rest_pose();
+    let target = |f: f64| {
+        Isometry3::from_parts(
+            Translation3::from(rest.translation.vector + Vector3::new(1.5e-3, 0.0, -2e-3) * f),
+            UnitQuaternion::from_axis_angle(&Vector3::z_axis(), 0.4 * f) * rest.rotation,
+        )
+    };
+    for i in 1..=5 {
+        a.solve(&target(i as f64 / 5.0), 0.0).unwrap();
+    }
+    let wa = a.solve(&target(1.0), 0.0).unwrap();
+    let wb = b.solve(&target(1.0), 0.0).unwrap();
+    assert!((wa - wb).norm() < 1e-6 * wb.norm(), "{wa} vs {wb}");
+    assert!(wb[2].abs() > 0.1, "the pose loads the lattice: {wb}");
+}
+
+#[test]
+fn a_solve_that_cannot_converge_is_an_error_and_keeps_the_last_equilibrium() {
+    let spec = HsaSpec::intact(Specimen::Ideal);
+    let mut r = ReferenceSolver::new(&spec).unwrap();
+    r.options.max_iterations = 0;
+    let rest = r.rest_pose();
+    let pushed = Isometry3::from_parts(
+        Translation3::from(rest.translation.vector + Vector3::new(0.0, 0.0, -1e-3)),
+        rest.rotation,
+    );
+    let e = r.solve(&pushed, 0.0).unwrap_err();
+    assert!(matches!(e, HsaError::NoEquilibrium { .. }), "{e}");
+    r.options.max_iterations = 16;
+    let w = r.solve(&rest, 0.0).unwrap();
+    assert!(w.norm() < 1e-6, "back at rest: {w}");
+    let bad = Isometry3::translation(f64::NAN, 0.0, 0.07);
+    assert!(matches!(
+        r.solve(&bad, 0.0),
+        Err(HsaError::NonFinite { .. })
+    ));
+}
