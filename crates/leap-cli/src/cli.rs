@@ -170,6 +170,14 @@ pub struct CharacterizeArgs {
     /// Write the characterization as JSON here (and a PNG plot beside it).
     #[arg(long)]
     pub json: Option<PathBuf>,
+    /// Seconds of recorded trajectory over which the production model is checked
+    /// against the nonlinear reference (per HSA: intact, cut, burned, repaired);
+    /// 0 skips the check.
+    #[arg(long, default_value_t = 10.0)]
+    pub reference_seconds: f64,
+    /// Poses per second taken along that trajectory.
+    #[arg(long, default_value_t = 10.0)]
+    pub reference_pose_hz: f64,
 }
 
 #[derive(Debug, Args)]

@@ -26,6 +26,7 @@ pub mod error;
 pub mod events;
 pub mod motion;
 pub mod record;
+pub mod reference_check;
 pub mod resample;
 pub mod rig;
 pub mod sensors;

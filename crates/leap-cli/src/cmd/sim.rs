@@ -61,7 +61,30 @@ pub fn characterize(args: CharacterizeArgs) -> Result<()> {
     if args.specimens == 0 {
         bail!("--specimens must be at least 1");
     }
-    let c = leap_hsa::characterize(args.specimens, args.seed);
+    if !(args.reference_seconds.is_finite() && args.reference_seconds >= 0.0) {
+        bail!(
+            "--reference-seconds must be a finite number >= 0, got {}",
+            args.reference_seconds
+        );
+    }
+    if !(args.reference_pose_hz.is_finite() && args.reference_pose_hz > 0.0) {
+        bail!(
+            "--reference-pose-hz must be a finite number > 0, got {}",
+            args.reference_pose_hz
+        );
+    }
+    let mut c = leap_hsa::characterize(args.specimens, args.seed);
+    if args.reference_seconds > 0.0 {
+        let cfg = leap_sim::reference_check::CheckConfig {
+            seconds: args.reference_seconds,
+            pose_hz: args.reference_pose_hz,
+            seed: args.seed,
+        };
+        let (table, check) = leap_sim::reference_check::check_all(args.seed, &cfg)
+            .context("checking the production model against the nonlinear reference")?;
+        c.reference_error = Some(table);
+        c.reference_check = Some(check);
+    }
     println!("{}", c.table());
     if let Some(path) = &args.json {
         io::write_json(path, &c)?;
