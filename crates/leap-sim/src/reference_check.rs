@@ -174,16 +174,15 @@ mod tests {
         let (name, spec) = &reference_cases(1)[0];
         let r = check(name, spec, &cfg).unwrap();
         assert_eq!(r.poses, 11);
-        for c in 0..6 {
+        for (c, measured) in MEASURED_INTACT_1S.iter().enumerate() {
             let e = r.relative_rms_error[c];
             assert!(
                 e.is_finite() && r.reference_rms[c] > 0.0,
                 "component {c}: {r:?}"
             );
             assert!(
-                (e - MEASURED_INTACT_1S[c]).abs() <= 0.25 * MEASURED_INTACT_1S[c],
-                "component {c}: relative rms error {e} vs measured {}",
-                MEASURED_INTACT_1S[c]
+                (e - measured).abs() <= 0.25 * measured,
+                "component {c}: relative rms error {e} vs measured {measured}"
             );
         }
     }

@@ -60,7 +60,7 @@ fn buckling_of(st: &Structure, err: impl Fn(String) -> HsaError) -> Result<Buckl
     let dv = nalgebra::DVector::from_column_slice(delta.as_slice());
     let load_on_top = &kmm * &dv + kim.transpose() * &ui;
     let p1 = -load_on_top[2];
-    if !(p1 > 0.0) {
+    if p1.is_nan() || p1 <= 0.0 {
         return Err(err(format!(
             "a unit axial compression gives a non-compressive load {p1:e} N/m"
         )));
@@ -123,7 +123,7 @@ fn buckling_of(st: &Structure, err: impl Fn(String) -> HsaError) -> Result<Buckl
                     (bi, bv)
                 }
             });
-    if !(mu > 0.0) {
+    if mu.is_nan() || mu <= 0.0 {
         return Err(err(
             "no compressive buckling mode (no positive eigenvalue)".into()
         ));

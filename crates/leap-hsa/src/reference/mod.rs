@@ -107,9 +107,10 @@ impl ReferenceSolver {
     ) -> Result<Vector6<f64>, HsaError> {
         let p = top_in_base.translation.vector;
         let q = top_in_base.rotation;
-        if !(p.iter().all(|v| v.is_finite()) && q.coords.iter().all(|v| v.is_finite()))
-            || !servo_rad.is_finite()
-        {
+        let finite = p.iter().all(|v| v.is_finite())
+            && q.coords.iter().all(|v| v.is_finite())
+            && servo_rad.is_finite();
+        if !finite {
             return Err(HsaError::NonFinite {
                 quantity: "reference pose".into(),
                 value: f64::NAN,

@@ -79,7 +79,7 @@ pub struct Assembly {
 /// link (only when the master is a DOF), or nowhere.
 enum Map {
     Rows(usize),
-    Master(usize, Matrix6<f64>),
+    Master(usize, Box<Matrix6<f64>>),
     None,
 }
 
@@ -88,7 +88,7 @@ fn node_map(st: &Structure, s: &State, i: usize, with_master: bool) -> Map {
         NodeKind::Free(r) => Map::Rows(r),
         NodeKind::Top if with_master => Map::Master(
             st.n_free,
-            frame::rigid_link(&(s.x[i] - s.top.translation.vector)),
+            Box::new(frame::rigid_link(&(s.x[i] - s.top.translation.vector))),
         ),
         _ => Map::None,
     }
@@ -151,12 +151,12 @@ pub fn assemble(st: &Structure, s: &State, tangent: bool, with_master: bool) -> 
                 for bj in 0..2 {
                     let (ri, ti) = match &maps[bi] {
                         Map::Rows(r) => (*r, None),
-                        Map::Master(r, t) => (*r, Some(t)),
+                        Map::Master(r, t) => (*r, Some(&**t)),
                         Map::None => continue,
                     };
                     let (rj, tj) = match &maps[bj] {
                         Map::Rows(r) => (*r, None),
-                        Map::Master(r, t) => (*r, Some(t)),
+                        Map::Master(r, t) => (*r, Some(&**t)),
                         Map::None => continue,
                     };
                     let mut blk: Matrix6<f64> = kt.fixed_view::<6, 6>(6 * bi, 6 * bj).into_owned();
@@ -250,7 +250,7 @@ fn newton(
         for (i, kind) in st.kind.iter().enumerate() {
             if let NodeKind::Free(r) = *kind {
                 let w = Vector3::new(du[r + 3], du[r + 4], du[r + 5]);
-                if !(w.norm() <= MAX_SPIN_RAD) {
+                if w.norm().is_nan() || w.norm() > MAX_SPIN_RAD {
                     return Err((
                         rn,
                         format!("an increment turned a node by {:.2} rad", w.norm()),

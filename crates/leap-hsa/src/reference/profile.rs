@@ -6,6 +6,9 @@
 //! `n b^2` instead of `n^3`. LDL^T rather than Cholesky because a tangent
 //! past a bifurcation is indefinite; the count of negative pivots says so.
 
+// Envelope arithmetic indexes two rows at once; index loops read clearest.
+#![allow(clippy::needless_range_loop)]
+
 /// Lower triangle of a symmetric matrix, row `i` stored from column `first[i]`.
 #[derive(Clone, Debug)]
 pub struct ProfileMatrix {

@@ -132,8 +132,8 @@ impl Structure {
                     &mut profile
                 };
                 for s in [a, b].into_iter().flatten() {
-                    for row in s..s + 6 {
-                        p[row] = p[row].min(lo);
+                    for v in &mut p[s..s + 6] {
+                        *v = (*v).min(lo);
                     }
                 }
             }
