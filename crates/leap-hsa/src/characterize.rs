@@ -648,6 +648,15 @@ impl Characterization {
                 let row: Vec<String> = v.iter().map(|x| format!("{:>6.1}%", 100.0 * x)).collect();
                 let _ = writeln!(s, "  {:<17} {}", name, row.join(" "));
             }
+            for case in c.cases.iter().filter(|c| !c.failed_poses.is_empty()) {
+                let _ = writeln!(
+                    s,
+                    "  {}: no reference equilibrium at {} pose(s), left out; first: {}",
+                    case.case,
+                    case.failed_poses.len(),
+                    case.failed_poses[0]
+                );
+            }
         }
         for e in &self.errors {
             let _ = writeln!(s, "error: {e}");

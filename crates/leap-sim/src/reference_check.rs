@@ -83,20 +83,23 @@ pub fn check(case: &str, spec: &HsaSpec, cfg: &CheckConfig) -> Result<CheckResul
     let started = Instant::now();
     let (mut se, mut sr, mut sp) = ([0.0; 6], [0.0; 6], [0.0; 6]);
     let (mut iterations, mut cuts) = (0, 0);
+    let mut failed_poses = Vec::new();
+    let mut compared = 0usize;
     for (i, (pose, servo, twist)) in poses.iter().enumerate() {
         let wp = model.wrench_quasi_static_near(pose, *servo, *twist);
-        let wr: Vector6<f64> = solver
-            .solve(pose, *servo)
-            .map_err(|source| SimError::Pose {
-                index: i,
-                pose: format!(
-                    "t = {:.2} s, p = {:?} m, lattice twist {:.1} deg",
+        let wr: Vector6<f64> = match solver.solve(pose, *servo) {
+            Ok(w) => w,
+            Err(source) => {
+                failed_poses.push(format!(
+                    "pose {i} (t = {:.2} s, p = {:?} m, lattice twist {:.1} deg): {source}",
                     i as f64 / cfg.pose_hz,
                     pose.translation.vector.as_slice(),
                     twist.to_degrees()
-                ),
-                source,
-            })?;
+                ));
+                continue;
+            }
+        };
+        compared += 1;
         iterations += solver.last.iterations;
         cuts += solver.last.cuts;
         for c in 0..6 {
@@ -105,7 +108,20 @@ pub fn check(case: &str, spec: &HsaSpec, cfg: &CheckConfig) -> Result<CheckResul
             sp[c] += wp[c].powi(2);
         }
     }
-    let n = poses.len().max(1) as f64;
+    // More than a tenth of the poses without a reference: the comparison
+    // would describe a different set of poses than the recordings hold.
+    if compared == 0 || failed_poses.len() * 10 > poses.len() {
+        return Err(SimError::Mismatch {
+            what: what(),
+            message: format!(
+                "the nonlinear reference found no equilibrium at {} of {} poses (first: {})",
+                failed_poses.len(),
+                poses.len(),
+                failed_poses.first().map(String::as_str).unwrap_or("none")
+            ),
+        });
+    }
+    let n = compared as f64;
     let rms = |s: [f64; 6]| s.map(|v| (v / n).sqrt());
     let (e, r, p) = (rms(se), rms(sr), rms(sp));
     let mut rel = [0.0; 6];
@@ -115,7 +131,8 @@ pub fn check(case: &str, spec: &HsaSpec, cfg: &CheckConfig) -> Result<CheckResul
     Ok(CheckResult {
         case: case.to_string(),
         damage: spec.damage.to_string(),
-        poses: poses.len(),
+        poses: compared,
+        failed_poses,
         relative_rms_error: rel,
         reference_rms: r,
         production_rms: p,

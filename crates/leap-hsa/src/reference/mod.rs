@@ -179,7 +179,13 @@ impl ReferenceSolver {
 pub struct CheckResult {
     pub case: String,
     pub damage: String,
+    /// Poses compared (the reference reached equilibrium at each).
     pub poses: usize,
+    /// Poses where the reference found no equilibrium: left out of the
+    /// errors, each with its reason, so one hard pose (a compressive
+    /// instability the numerical tangent cannot resolve) does not hide the
+    /// rest. The solver keeps its last equilibrium and goes on from there.
+    pub failed_poses: Vec<String>,
     /// rms(production - reference) / rms(reference), per wrench component.
     pub relative_rms_error: [f64; 6],
     /// rms of the reference wrench per component [N, N m].
