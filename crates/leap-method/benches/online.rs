@@ -12,6 +12,7 @@
 //! about 36 M^2 floating-point operations per sample (six components x (the forgetting
 //! scale, M Givens rotations of the data row, the prior row, the back substitution)) at
 //! half the run's single-thread f32 matmul rate (f64 vectors are half as wide).
+//! Also the batch solve from the online cache at the end of a 30 s window (target 10 ms).
 //! Run: `cargo bench -p leap-method --bench online`.
 
 use criterion::{criterion_group, criterion_main, BatchSize, Criterion};
@@ -91,5 +92,33 @@ fn bench_online(c: &mut Criterion) {
     }
 }
 
-criterion_group!(benches, bench_online);
+/// The batch solve at the end of a 30 s window (3000 samples, K = 30) from the online
+/// cache, with the member outputs already cached: issue 9's target is 10 ms from the
+/// window closing. Timed for the default solve (blocked cross-validation of the ridge
+/// penalty towards the weights in use) and for the paper's plain least squares.
+fn bench_batch_solve(c: &mut Criterion) {
+    use leap_method::AdaptConfig;
+    let m = 30;
+    let data = stream(m, 3000);
+    let prior = vec![[1.0 / m as f64; 6]; m];
+    let mut ad = OnlineAdapter::new(&prior, [1.0; 6], OnlineConfig::default()).unwrap();
+    for (j, (mm, t)) in data.iter().enumerate() {
+        ad.push(j as f64 * 0.01, mm, Some(t)).unwrap();
+    }
+    let plain = AdaptConfig {
+        blocked_cv_folds: 0,
+        ..AdaptConfig::default()
+    };
+    for (name, cfg) in [
+        ("default", AdaptConfig::default()),
+        ("plain least squares", plain),
+    ] {
+        c.bench_function(
+            &format!("batch solve from the cache, 3000 x 30, {name}"),
+            |b| b.iter(|| black_box(ad.batch_solve(3000, &cfg).unwrap())),
+        );
+    }
+}
+
+criterion_group!(benches, bench_online, bench_batch_solve);
 criterion_main!(benches);

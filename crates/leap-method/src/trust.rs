@@ -1085,12 +1085,19 @@ fn fit_component(
     };
     // The bands as probability intervals: quantiles of the held-out residuals (the
     // previous weights were not fitted on this window, so all of it is held out for them).
-    (posterior_new.band_scale, posterior_new.band_ratio_2) =
-        band_calibration(&mut standardised(&heldout_res, y, n, k, &posterior_new));
+    let tau_heldout = integrated_autocorrelation_time(&heldout_res);
+    (posterior_new.band_scale, posterior_new.band_ratio_2) = band_calibration(
+        &mut standardised(&heldout_res, y, n, k, &posterior_new),
+        tau_heldout,
+    );
+    let tau_prev = posterior_previous.residual_autocorrelation_time;
     (
         posterior_previous.band_scale,
         posterior_previous.band_ratio_2,
-    ) = band_calibration(&mut standardised(&res_prev, y, n, k, &posterior_previous));
+    ) = band_calibration(
+        &mut standardised(&res_prev, y, n, k, &posterior_previous),
+        tau_prev,
+    );
     ComponentFit {
         new: new.iter().copied().collect(),
         blocks_won,
@@ -1186,16 +1193,25 @@ pub(crate) fn component_mean_std(
 }
 
 /// `(band_scale, band_ratio_2)` from standardised held-out residuals `z = r / sigma_model`:
-/// the empirical 68.3% and 95.4% quantiles of `|z|`. Few residuals (under 50) cannot
-/// place a 95% quantile: the Gaussian `(1, 2)`.
-fn band_calibration(z: &mut [f64]) -> (f64, f64) {
+/// the 68.3% and 95.4% quantiles of `|z|` with split conformal prediction's finite-sample
+/// correction, counted in independent samples rather than rows. Of `m` exchangeable
+/// calibration residuals, the `ceil(p (m + 1))`-th smallest covers a new one with
+/// probability at least `p`; its expected level is `ceil(p (m + 1)) / (m + 1)`, which is
+/// the level read off the rows' empirical distribution here. With strongly
+/// autocorrelated 100 Hz rows the exchangeable units are stretches of about `tau`
+/// samples, so `m = n_rows / tau`: a window with a few dozen independent residuals gets a
+/// visibly wider 95.4% band than the plain quantile. Few residuals (under 50 rows) cannot
+/// place a quantile: the Gaussian `(1, 2)`.
+fn band_calibration(z: &mut [f64], tau: f64) -> (f64, f64) {
     z.iter_mut().for_each(|v| *v = v.abs());
     z.sort_by(|a, b| a.total_cmp(b));
     let n = z.len();
     if n < 50 || !z.iter().all(|v| v.is_finite()) {
         return (1.0, 2.0);
     }
+    let n_eff = (n as f64 / tau.max(1.0)).max(1.0);
     let q = |p: f64| {
+        let p = ((p * (n_eff + 1.0)).ceil() / (n_eff + 1.0)).min(1.0);
         let x = p * (n - 1) as f64;
         let (i, f) = (x.floor() as usize, x - x.floor());
         z[i] + f * (z[(i + 1).min(n - 1)] - z[i])
@@ -1298,5 +1314,62 @@ mod tests {
         let flat: Vec<f64> = (0..5000).map(|_| StandardNormal.sample(&mut rng)).collect();
         let (v, rho, _) = fit_noise(&flat, &s2);
         assert!(rho < 0.15 && (v - 1.0).abs() < 0.1, "rho {rho} v {v}");
+    }
+
+    /// AR(1) residuals (tau ~ 39) calibrated on 1000 rows (about 25 independent samples)
+    /// and checked on fresh series from the same process: averaged over many windows the
+    /// corrected 95.4% band covers at least 95.4%, and its level is above the plain
+    /// empirical quantile's (the rank correction of 1 in 26 independent samples), while
+    /// a white window (tau 1) of the same length is barely changed.
+    #[test]
+    fn band_calibration_counts_independent_samples() {
+        use rand::SeedableRng;
+        use rand_distr::{Distribution, StandardNormal};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        let phi: f64 = 0.95;
+        let ar = |n: usize, rng: &mut rand_chacha::ChaCha8Rng| -> Vec<f64> {
+            let mut v: f64 = StandardNormal.sample(rng);
+            (0..n)
+                .map(|_| {
+                    let e: f64 = StandardNormal.sample(rng);
+                    v = phi * v + (1.0 - phi * phi).sqrt() * e;
+                    v
+                })
+                .collect()
+        };
+        let (mut inside_corrected, mut inside_plain, mut total) = (0usize, 0usize, 0usize);
+        for _ in 0..300 {
+            let cal = ar(1000, &mut rng);
+            let tau = integrated_autocorrelation_time(&cal);
+            let (s1, r2) = band_calibration(&mut cal.clone(), tau);
+            // The plain empirical 95.45% quantile of |z|, no correction.
+            let mut abs: Vec<f64> = cal.iter().map(|v| v.abs()).collect();
+            abs.sort_by(|a, b| a.total_cmp(b));
+            let x = 0.9545 * (abs.len() - 1) as f64;
+            let i = x.floor() as usize;
+            let plain = abs[i] + (x - x.floor()) * (abs[i + 1] - abs[i]);
+            assert!(
+                s1 * r2 >= plain,
+                "narrower than the plain quantile: tau {tau}"
+            );
+            for z in ar(2000, &mut rng) {
+                inside_corrected += usize::from(z.abs() <= s1 * r2);
+                inside_plain += usize::from(z.abs() <= plain);
+                total += 1;
+            }
+        }
+        let (c, p) = (
+            inside_corrected as f64 / total as f64,
+            inside_plain as f64 / total as f64,
+        );
+        assert!((0.954..0.985).contains(&c), "corrected 2-sigma coverage {c}");
+        assert!(c > p + 0.005, "corrected {c} vs plain {p}");
+        let mut white: Vec<f64> = (0..1000).map(|_| StandardNormal.sample(&mut rng)).collect();
+        let (w1, w2) = band_calibration(&mut white.clone(), 1.0);
+        let (x1, x2) = band_calibration(&mut white, 1.2);
+        assert!(
+            (w1 * w2 - x1 * x2).abs() < 0.05 * w1 * w2,
+            "white: {w1} {w2} vs {x1} {x2}"
+        );
     }
 }

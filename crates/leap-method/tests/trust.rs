@@ -410,8 +410,8 @@ fn an_episode_no_weighting_explains_does_not_steer_the_weights() {
     // in its last fifth, an episode the ensemble cannot explain (a large error that a
     // contorted weighting of two members happens to follow). On fresh data without
     // the episode, the weights in use must not be replaced by worse ones. (The guard
-    // without robust weighting and gap passes this one too: a synthetic window on which
-    // it fails, like the demo's VC A3 specimen 1, is not yet built.)
+    // without robust weighting and gap passes this one too; the next test is one it
+    // fails.)
     let toy = Toy::new(21);
     let n = 2500;
     let x = features(n, 22);
@@ -498,4 +498,69 @@ fn heavy_tailed_errors_get_probability_bands_not_gaussian_ones() {
     // The Gaussian reading of the same std (2 x std) falls short of 95.4%.
     let (_, g2) = coverage(&mean, &std, &[2.0; 6], &tt);
     assert!(g2.iter().all(|v| *v < 0.93), "{g2:?}");
+}
+
+#[test]
+fn the_robust_guard_learns_a_change_through_an_episode_that_bends_least_squares() {
+    // A small real change (30% of the way from the weights in use to other weights) and,
+    // in the window's last fifth, an episode whose error is a multiple of the difference
+    // of two members, signed so that the weights in use look worse than the truth on
+    // it: the shape of the demo's VC A3 specimen 1 (a compression episode that least
+    // squares followed with |weights| summing to 54). Plain least squares bends to the
+    // episode, and the held-out check then keeps the weights in use or takes bent
+    // ones; biweight sample weights in the fit and in the judgement learn the change.
+    // Without `GuardConfig::robust` this test fails (the second assertion shows how).
+    let toy = Toy::new(21);
+    let n = 2500;
+    let x = features(n, 22);
+    let m = toy.members(&x, n);
+    let prev = uniform();
+    let far = truth_weights();
+    let a: Vec<[f64; 6]> = (0..K)
+        .map(|i| std::array::from_fn(|c| prev[i][c] + 0.3 * (far[i][c] - prev[i][c])))
+        .collect();
+    let mut t = targets(&m, n, &a, 0.3, 23);
+    let ep0 = n - n / 5;
+    for c in 0..6 {
+        let d = |s: usize| m[s * 6 + c] as f64 - m[(n + s) * 6 + c] as f64;
+        let change = |s: usize| -> f64 {
+            (0..K)
+                .map(|i| (a[i][c] - prev[i][c]) * m[(i * n + s) * 6 + c] as f64)
+                .sum()
+        };
+        let sign = (ep0..n).map(|s| d(s) * change(s)).sum::<f64>().signum();
+        for s in ep0..n {
+            t[s][c] += sign * 2.0 * d(s);
+        }
+    }
+    let nt = 3000;
+    let xt = features(nt, 24);
+    let mt = toy.members(&xt, nt);
+    let tt = targets(&mt, nt, &a, 0.3, 25);
+    let before = mse_of(&mt, nt, &prev, &tt);
+    let robust = judge(&x, &t, &m, &prev, &GuardConfig::default());
+    let after = mse_of(&mt, nt, &robust.weights, &tt);
+    for c in 0..6 {
+        assert!(
+            after[c] < 0.25 * before[c],
+            "component {c}: before {} after {} ({:?})",
+            before[c],
+            after[c],
+            robust.judgement.reasons
+        );
+    }
+    let plain = GuardConfig {
+        robust: false,
+        heldout_gap: false,
+        ..GuardConfig::default()
+    };
+    let j = judge(&x, &t, &m, &prev, &plain);
+    let after_plain = mse_of(&mt, nt, &j.weights, &tt);
+    let ratio = |v: [f64; 6]| (0..6).map(|c| v[c] / before[c]).sum::<f64>() / 6.0;
+    assert!(
+        ratio(after_plain) > 3.0 * ratio(after),
+        "the guard without biweights: {:.3} of the error before, robust {:.3}",
+        ratio(after_plain),
+        ratio(after)
+    );
 }
