@@ -182,7 +182,7 @@ pub struct TopicsConfig {
 impl TopicsConfig {
     /// Reads and checks a TOPICS.toml file.
     pub fn load(path: &Path) -> Result<Self, BagError> {
-        let text = std::fs::read_to_string(path).map_err(|e| BagError::Io {
+        let text = leap_data::read_text_capped(path, 16 << 20).map_err(|e| BagError::Io {
             path: path.to_path_buf(),
             source: e,
         })?;

@@ -671,6 +671,24 @@ const CASES: &[Case] = &[
     ),
     case(
         WEIGHTS,
+        "a weight of 1e999 (overflows f64)",
+        &[
+            "predict",
+            "--model",
+            "model",
+            "--weights",
+            "weights/overflow.json",
+            "--input",
+            "rec.csv",
+            "--out",
+            "o.csv",
+        ],
+        1,
+        "weights/overflow.json",
+        "out of range",
+    ),
+    case(
+        WEIGHTS,
         "single-HSA weights given to the wrist",
         &[
             "wrist",
@@ -806,6 +824,25 @@ const CASES: &[Case] = &[
         1,
         "missing.toml",
         "",
+    ),
+    case(
+        MECH,
+        "an endless file (/dev/zero)",
+        &[
+            "wrist",
+            "eval",
+            "--model",
+            "model",
+            "--mechanism",
+            "/dev/zero",
+            "--weights",
+            "ww.json",
+            "--data",
+            "wrist.csv",
+        ],
+        1,
+        "/dev/zero",
+        "larger than 16 MiB",
     ),
     case(
         MECH,
@@ -1565,6 +1602,19 @@ fn fixtures(p: &Path) {
         serde_json::to_string_pretty(&short_w).unwrap(),
     );
 
+    // The first weight written as 1e999: JSON allows the literal, f64 does not hold it.
+    let at = w.find("\"weights\"").unwrap();
+    let num = at
+        + w[at..]
+            .find(|ch: char| ch == '-' || ch.is_ascii_digit())
+            .unwrap();
+    let end = num + w[num..].find([',', '\n', ']']).unwrap();
+    write(
+        p,
+        "weights/overflow.json",
+        format!("{}1e999{}", &w[..num], &w[end..]),
+    );
+
     // Model bundles.
     let model = p.join("model");
     for (name, skip) in [
@@ -1763,6 +1813,12 @@ fn check(c: &Case, out: &std::process::Output) -> Vec<String> {
         if stderr.contains(word) {
             bad.push(format!("stderr contains {word:?}"));
         }
+    }
+    if stderr
+        .chars()
+        .any(|ch| ch.is_control() && ch != '\n' && ch != '\t')
+    {
+        bad.push("stderr carries raw control characters from the input".to_string());
     }
     if !stderr.contains(c.names) {
         bad.push(format!("the message does not name {:?}", c.names));

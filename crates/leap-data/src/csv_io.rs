@@ -184,7 +184,7 @@ fn locate_columns(path: &Path, header: &ByteRecord) -> Result<Columns, DataError
         find(col)?.ok_or_else(|| DataError::MissingColumn {
             path: path.to_path_buf(),
             column: col,
-            header: names.join(","),
+            header: crate::error::shown_header(&names.join(",")),
         })
     };
     let mut numeric = [0usize; 14];

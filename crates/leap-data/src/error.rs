@@ -100,3 +100,14 @@ impl DataError {
         }
     }
 }
+
+/// A header line as an error shows it: control characters escaped (a binary file given
+/// as CSV must not write raw bytes to the terminal or into a document) and cut at 200
+/// characters (its "first line" may be megabytes long).
+pub(crate) fn shown_header(header: &str) -> String {
+    let escaped: String = header.escape_debug().collect();
+    match escaped.char_indices().nth(200) {
+        Some((i, _)) => format!("{}... ({} bytes in all)", &escaped[..i], header.len()),
+        None => escaped,
+    }
+}

@@ -48,7 +48,7 @@ pub mod wrist;
 use std::io::Read;
 use std::path::{Path, PathBuf};
 
-pub use atomic::write_atomic;
+pub use atomic::{read_text_capped, write_atomic};
 pub use error::{DataError, Location};
 pub use row::{
     checked_pose, segments_from_rows, split_at_time_gaps, Row, Segment, DAMAGE_COLUMN,

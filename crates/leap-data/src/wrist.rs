@@ -270,7 +270,7 @@ fn read_wrist_csv_from<R: std::io::Read>(
         message: e.to_string(),
     };
     let header = reader.headers().map_err(csv_err)?.clone();
-    let header_text = header.iter().collect::<Vec<_>>().join(",");
+    let header_text = crate::error::shown_header(&header.iter().collect::<Vec<_>>().join(","));
     let find = |name: &str| header.iter().position(|h| h.trim() == name);
     let mut slots = 0;
     while find(&format!("servo{slots}_rad")).is_some() {

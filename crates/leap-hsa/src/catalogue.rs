@@ -82,10 +82,11 @@ struct RawRow {
 /// Read the catalogue from `measurements.json`, from a file with the catalogue
 /// object, or from a bare JSON array of rows.
 pub fn load_catalogue(path: &Path) -> Result<Vec<CatalogueEntry>, CatalogueError> {
-    let text = std::fs::read_to_string(path).map_err(|source| CatalogueError::Io {
-        path: path.to_path_buf(),
-        source,
-    })?;
+    let text =
+        leap_data::read_text_capped(path, 64 << 20).map_err(|source| CatalogueError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
     parse_catalogue_json(&text, path)
 }
 

@@ -110,7 +110,7 @@ impl Mechanism {
 
     /// Read a TOML mechanism file.
     pub fn load(path: &Path) -> Result<Mechanism, MechanismError> {
-        let text = std::fs::read_to_string(path).map_err(|e| MechanismError::Io {
+        let text = leap_data::read_text_capped(path, 16 << 20).map_err(|e| MechanismError::Io {
             path: path.to_path_buf(),
             message: e.to_string(),
         })?;

@@ -451,7 +451,7 @@ impl NodeConfig {
 
     /// Reads and checks a node TOML file.
     pub fn load(path: &Path) -> Result<NodeConfig, NodeError> {
-        let text = std::fs::read_to_string(path).map_err(|e| NodeError::Io {
+        let text = leap_data::read_text_capped(path, 16 << 20).map_err(|e| NodeError::Io {
             path: path.to_path_buf(),
             source: e,
         })?;
