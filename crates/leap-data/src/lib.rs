@@ -43,12 +43,14 @@ pub mod csv_io;
 pub mod error;
 pub mod row;
 pub mod sink;
+pub mod text;
 pub mod wrist;
 
 use std::io::Read;
 use std::path::{Path, PathBuf};
 
-pub use atomic::{read_text_capped, write_atomic};
+pub use atomic::write_atomic;
+pub use text::read_text_capped;
 pub use error::{DataError, Location};
 pub use row::{
     checked_pose, segments_from_rows, split_at_time_gaps, Row, Segment, DAMAGE_COLUMN,
