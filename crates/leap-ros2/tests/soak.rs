@@ -1,8 +1,3 @@
-// WORK IN PROGRESS, NOT COMPILED (issue 12, part 2): the soak / fault-injection driver for
-// `leap ros2`, written on 2026-12-17 but never built within that session. It lives outside
-// tests/ so cargo does not build it. To finish: move it to crates/leap-ros2/tests/soak.rs,
-// make it compile against tests/common, run the 60 s version, then the 10-minute one.
-
 //! Fault injection into the live node (issue 12): a soak of the node binary under a
 //! peer that breaks every input it can, with a ledger of what it sent so that every
 //! check is exact.
@@ -36,7 +31,8 @@
 //! counters agree with the ledger; RSS stays bounded.
 //!
 //! `soak_ci` runs ~60 s in CI; `soak_long` (ignored) runs 10 minutes:
-//! `nice -n 5 cargo test -p leap-ros2 --release --test soak -- --ignored --nocapture`.
+//! `nice -n 5 cargo test --workspace --test soak -- --ignored --nocapture` (the
+//! workspace's dev profile builds the crates at opt-level 1, dependencies at 3).
 //! `LEAP_SOAK_SECONDS` overrides either duration, `LEAP_SOAK_SEED` the seed.
 
 mod common;
@@ -76,6 +72,13 @@ const QOS_DEPTH: usize = 200;
 const LATENCY_BOUND_S: f64 = QOS_DEPTH as f64 * 0.005;
 const WINDOW_S: f64 = 1.5;
 const VICTIM_WINDOW_S: f64 = 1.0;
+/// Keep-last depth of the injector's best-effort writers. RustDDS evicts the oldest
+/// unsent samples of a best-effort writer past its history depth, so a writer of
+/// depth 5 whose participant's event loop is starved for 25 ms (a victim starting,
+/// a build on the other core) silently drops poses that were never on the wire:
+/// the first 10-minute run lost 38 valid poses and one invalid one that way, with
+/// the kernel's UDP counters at zero. 10 s of samples cannot be evicted unsent.
+const INJECTOR_DEPTH: usize = 2000;
 /// Generous waits: they only bound a failing run; a passing run never waits them out.
 const WAIT: Duration = Duration::from_secs(40);
 /// Adaptation requests sent into an open window, 25 ms apart (40/s); fewer than
@@ -106,6 +109,7 @@ impl Drop for KillOnDrop {
 /// prefix). Published under a node topic's name and DDS type name, the node's
 /// reader matches it (RustDDS matches on names only) and gets exactly these bytes
 /// after the encapsulation header: malformed CDR on the node's own topics.
+#[derive(Debug)]
 struct Raw(Vec<u8>);
 impl serde::Serialize for Raw {
     fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
@@ -167,9 +171,11 @@ fn close(a: &Wrench, b: &Wrench) -> bool {
 /// What the observer participant saw, with the instant it took it.
 enum Seen {
     Wrench(Instant, WrenchStamped),
-    Result(Instant, String),
+    Result(String),
     VictimWrench(Instant, WrenchStamped),
     VictimResult(Instant, String),
+    /// The observer matched the main node's writers.
+    Ready,
 }
 
 /// The participant that only listens (wrenches, results), so that restarting the
@@ -177,7 +183,7 @@ enum Seen {
 /// latency figures include up to 1 ms of that.
 fn observer(stop: Arc<AtomicBool>, tx: mpsc::Sender<Seen>) -> std::thread::JoinHandle<()> {
     std::thread::spawn(move || {
-        let mut node = peer::tester("leap_soak_observer");
+        let (mut node, spinner) = peer::spinning_tester("leap_soak_observer");
         let sensor = sensor_qos(5);
         let deep = peer::deep_qos();
         let results_qos = peer::reliable_qos().history(History::KeepLast { depth: 1000 });
@@ -199,13 +205,27 @@ fn observer(stop: Arc<AtomicBool>, tx: mpsc::Sender<Seen>) -> std::thread::JoinH
         }
         let (w, vw) = (&subs_w[0], &subs_w[1]);
         let (r, vr) = (&subs_r[0], &subs_r[1]);
+        // Matched with the main node's wrench and result writers before anything is
+        // sent, so that no wrench the node publishes is missed (its writers are
+        // volatile: a reader matched late gets nothing from before), then a grace
+        // period for the writer side of the same matches.
+        let deadline = Instant::now() + WAIT;
+        while w.get_publisher_count(&node) == 0 || r.get_publisher_count(&node) == 0 {
+            if Instant::now() > deadline || stop.load(Ordering::Relaxed) {
+                // No Ready: the soak fails waiting for it.
+                return;
+            }
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        std::thread::sleep(Duration::from_millis(500));
+        let _ = tx.send(Seen::Ready);
         while !stop.load(Ordering::Relaxed) {
             let mut any = false;
             while let Ok(Some((m, _))) = w.take() {
                 any |= tx.send(Seen::Wrench(Instant::now(), m)).is_ok();
             }
             while let Ok(Some((m, _))) = r.take() {
-                any |= tx.send(Seen::Result(Instant::now(), m)).is_ok();
+                any |= tx.send(Seen::Result(m)).is_ok();
             }
             while let Ok(Some((m, _))) = vw.take() {
                 any |= tx.send(Seen::VictimWrench(Instant::now(), m)).is_ok();
@@ -217,6 +237,9 @@ fn observer(stop: Arc<AtomicBool>, tx: mpsc::Sender<Seen>) -> std::thread::JoinH
                 std::thread::sleep(Duration::from_millis(1));
             }
         }
+        drop((subs_w, subs_r));
+        drop(node);
+        spinner.join().unwrap();
     })
 }
 
@@ -236,12 +259,15 @@ struct Injector {
     v_cmd: Option<Publisher<String>>,
     t_ft: Topic,
     node: Node,
+    /// The node's spinner (matched counts are kept only while it spins).
+    spinner: Option<std::thread::JoinHandle<()>>,
 }
 
 impl Injector {
     fn new(generation: u32) -> Injector {
-        let mut node = peer::tester(&format!("leap_soak_injector_{generation}"));
-        let sensor = sensor_qos(5);
+        let (mut node, spinner) =
+            peer::spinning_tester(&format!("leap_soak_injector_{generation}"));
+        let sensor = sensor_qos(INJECTOR_DEPTH);
         let rel = peer::reliable_qos();
         let t_tf = topic(&node, "/tf", tn::TF_MESSAGE, &sensor);
         let t_ft = topic(&node, "/ft_sensor/wrench", tn::WRENCH_STAMPED, &sensor);
@@ -260,6 +286,16 @@ impl Injector {
             v_cmd: None,
             t_ft,
             node,
+            spinner: Some(spinner),
+        }
+    }
+
+    /// Drops the participant and waits for its spinner to end.
+    fn close(mut self) {
+        let spinner = self.spinner.take();
+        drop(self);
+        if let Some(h) = spinner {
+            h.join().unwrap();
         }
     }
 
@@ -309,6 +345,8 @@ struct SentPose {
     copies: u32,
     /// Sent before the node was known to read this publisher (may be lost by DDS).
     probe: bool,
+    /// The phase of the schedule it was sent in.
+    phase: &'static str,
 }
 
 #[derive(Default, Debug, Clone, Copy, PartialEq)]
@@ -344,6 +382,7 @@ struct Soak {
     damage: usize,
     frozen: Option<Pose>,
     probing: bool,
+    phase: &'static str,
     // Ledger of the main node.
     sent: HashMap<Key, SentPose>,
     invalid: HashSet<Key>,
@@ -424,6 +463,8 @@ fn spawn_node(dir: &Path, tag: &str, cfg: &str, log: &Path) -> KillOnDrop {
             .arg(dir.join("model"))
             .arg("--config")
             .arg(&cfg_path)
+            // RustDDS logs every full wake-up pipe at info: thousands of lines a second.
+            .env("RUST_LOG", "info,rustdds=warn")
             .stderr(Stdio::from(log))
             .spawn()
             .expect("node binary starts"),
@@ -630,6 +671,7 @@ impl Soak {
                 pending: self.pending,
                 copies,
                 probe: self.probing,
+                phase: self.phase,
             },
         );
     }
@@ -670,7 +712,8 @@ impl Soak {
                     let v = serde_json::from_str(&m).unwrap();
                     self.victim_results.push((t, v));
                 }
-                Seen::Result(_, m) => self.on_result(&m),
+                Seen::Result(m) => self.on_result(&m),
+                Seen::Ready => {}
             }
         }
         if self.last_rss.elapsed() >= Duration::from_millis(500) {
@@ -816,7 +859,7 @@ impl Soak {
         let inj = self.inj.as_mut().unwrap();
         inj.ft = inj
             .node
-            .create_publisher(&inj.t_ft, Some(sensor_qos(5)))
+            .create_publisher(&inj.t_ft, Some(sensor_qos(INJECTOR_DEPTH)))
             .unwrap();
         self.count("ft_reconnect", 1);
         let deadline = Instant::now() + WAIT;
@@ -966,7 +1009,7 @@ impl Soak {
     fn restart_publisher(&mut self) {
         // Let the last samples leave before the participant goes.
         self.idle(0.3);
-        self.inj = None;
+        self.inj.take().unwrap().close();
         self.generation += 1;
         self.inj = Some(Injector::new(self.generation));
         self.count("publisher_restart", 1);
@@ -989,7 +1032,21 @@ impl Soak {
         let deadline = Instant::now() + WAIT;
         loop {
             if Instant::now() > deadline {
-                self.fail("the node did not answer a probe within the wait".into());
+                let inj = self.inj();
+                let n = &inj.node;
+                let counts = [
+                    inj.tf.get_subscription_count(n),
+                    inj.ft.get_subscription_count(n),
+                    inj.cmd.get_subscription_count(n),
+                    inj.raw_tf.get_subscription_count(n),
+                    inj.raw_ft.get_subscription_count(n),
+                    inj.raw_cmd.get_subscription_count(n),
+                ];
+                self.fail(format!(
+                    "the node did not answer a probe within {WAIT:?} ({} wrenches received, \
+                     subscriptions matched per publisher (tf, ft, cmd, raw tf, raw ft, raw cmd): {counts:?})",
+                    self.received.len()
+                ));
             }
             self.step(Fault::None);
             let answered = self
@@ -1199,9 +1256,25 @@ fn soak_ci() {
 }
 
 #[test]
-#[ignore = "10-minute soak: cargo test -p leap-ros2 --release --test soak -- --ignored --nocapture"]
+#[ignore = "10-minute soak: nice -n 5 cargo test --workspace --test soak -- --ignored --nocapture"]
 fn soak_long() {
     soak_entry("soak_long", 600.0, true);
+}
+
+/// The kernel's UDP counters of this network namespace (`/proc/net/snmp`): datagrams
+/// dropped on a full receive or send buffer show up there, nowhere else.
+fn udp_counters() -> BTreeMap<String, u64> {
+    let text = std::fs::read_to_string("/proc/net/snmp").unwrap_or_default();
+    let mut rows = text.lines().filter(|l| l.starts_with("Udp:"));
+    match (rows.next(), rows.next()) {
+        (Some(h), Some(v)) => h
+            .split_whitespace()
+            .skip(1)
+            .zip(v.split_whitespace().skip(1))
+            .filter_map(|(k, v)| Some((k.to_string(), v.parse().ok()?)))
+            .collect(),
+        _ => BTreeMap::new(),
+    }
 }
 
 fn percentile(sorted: &[f64], p: f64) -> f64 {
@@ -1236,6 +1309,13 @@ fn soak(secs: f64, seed: u64) {
     let stop = Arc::new(AtomicBool::new(false));
     let (tx, rx) = mpsc::channel();
     let obs = observer(stop.clone(), tx);
+    match rx.recv_timeout(WAIT + Duration::from_secs(1)) {
+        Ok(Seen::Ready) => {}
+        _ => panic!(
+            "the observer never matched the node's writers; node log:\n{}",
+            tail(&main_log)
+        ),
+    }
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let pool = SyntheticProblem::poses(5000, &mut rng);
     let uniform = TrustedWeights::plain(uniform_weights(&model).unwrap());
@@ -1263,6 +1343,7 @@ fn soak(secs: f64, seed: u64) {
         damage: 0,
         frozen: None,
         probing: false,
+        phase: "start",
         sent: HashMap::new(),
         invalid: HashSet::new(),
         received: Vec::new(),
@@ -1296,7 +1377,7 @@ fn soak(secs: f64, seed: u64) {
     let start = Instant::now();
     let mut cycles = 0;
     type Phase = fn(&mut Soak);
-    let phases: [(&str, Phase); 9] = [
+    let phases: [(&'static str, Phase); 9] = [
         ("clean", |s| s.clean(1.0)),
         ("good window", |s| s.good_window()),
         ("dropout window + reconnect", |s| s.dropout_window()),
@@ -1307,10 +1388,18 @@ fn soak(secs: f64, seed: u64) {
         ("malformed CDR", |s| s.malformed(2.0)),
         ("publisher restart", |s| s.restart_publisher()),
     ];
+    // The node's RSS change over each kind of phase, summed over the cycles: where
+    // memory grows, if it does.
+    let mut rss_by_phase: BTreeMap<&str, i64> = BTreeMap::new();
+    let node_pid = s.main.0.id();
+    let rss_now = || rss(node_pid).map_or(0, |r| r.0 as i64);
     'soak: loop {
         for (name, phase) in &phases {
             let t = Instant::now();
+            s.phase = *name;
+            let r0 = rss_now();
             phase(&mut s);
+            *rss_by_phase.entry(name).or_default() += rss_now() - r0;
             eprintln!(
                 "cycle {cycles} {name}: {:.2} s (soak {:.1} s)",
                 t.elapsed().as_secs_f64(),
@@ -1321,7 +1410,10 @@ fn soak(secs: f64, seed: u64) {
             }
         }
         let t = Instant::now();
+        s.phase = "kills";
+        let r0 = rss_now();
         s.kill_phase(3);
+        *rss_by_phase.entry("kills").or_default() += rss_now() - r0;
         eprintln!("cycle {cycles} kills: {:.2} s", t.elapsed().as_secs_f64());
         cycles += 1;
         if start.elapsed().as_secs_f64() >= secs {
@@ -1330,8 +1422,10 @@ fn soak(secs: f64, seed: u64) {
     }
     // A window may be open only if its result is awaited; none is at this point.
     assert!(!s.pending);
+    s.phase = "end";
     s.clean(0.5);
     s.idle(1.0);
+    let udp = udp_counters();
 
     // Stop the node: it must exit cleanly and report its counters.
     let pid = s.main.0.id().to_string();
@@ -1430,7 +1524,7 @@ fn soak(secs: f64, seed: u64) {
         }
         expected += sp.copies as u64;
         if n != sp.copies {
-            missing.push((*k, sp.copies, n));
+            missing.push((*k, sp.copies, n, sp.phase));
         }
     }
     let answered: u64 = got.values().map(|&n| n as u64).sum();
@@ -1492,29 +1586,28 @@ fn soak(secs: f64, seed: u64) {
         "wrenches_received": answered,
         "wrenches_expected": expected,
         "missing": missing.len(),
+        "missing_examples": missing.iter().take(10).map(|(k, c, n, ph)| format!("{}.{:09} s: {n} of {c} ({ph})", k.0, k.1)).collect::<Vec<_>>(),
         "latency_ms": {"p50": p50 * 1e3, "p99": p99 * 1e3, "max": pmax * 1e3, "bound": LATENCY_BOUND_S * 1e3},
         "refusals_received": s.refusals,
         "windows": s.window_results.len(),
         "nonfinite_predictions": s.nonfinite_predictions,
-        "rss_kb": {"first_third_peak": first, "last_third_peak": last, "hwm": s.hwm_kb},
+        "rss_kb": {"first_third_peak": first, "last_third_peak": last, "hwm": s.hwm_kb,
+                   "growth_by_phase": rss_by_phase,
+                   "trace": (0..=10).filter_map(|i| s.rss_kb.get((s.rss_kb.len().saturating_sub(1)) * i / 10))
+                       .map(|(t, r)| format!("{t:.0} s: {r} kB")).collect::<Vec<_>>()},
         "kills": {"total": kills_n, "old": count_of(KillOutcome::Old),
                   "new_before_result": count_of(KillOutcome::NewNoResult),
                   "new_after_result": count_of(KillOutcome::NewAfterResult),
                   "left_temp_file": mid_save},
         "victim_wrenches_on_start_weights": victim_checked,
         "node_summary": summary,
+        "udp_kernel": udp,
     });
     eprintln!(
         "SOAK REPORT {}",
         serde_json::to_string_pretty(&report).unwrap()
     );
 
-    assert!(
-        missing.is_empty(),
-        "{} of {expected} valid poses not answered as often as sent, e.g. {:?}",
-        missing.len(),
-        &missing[..missing.len().min(10)]
-    );
     assert!(
         pmax <= LATENCY_BOUND_S,
         "latency max {:.1} ms over the bound {:.0} ms (p50 {:.2} ms, p99 {:.2} ms)",
@@ -1537,13 +1630,13 @@ fn soak(secs: f64, seed: u64) {
     let malformed = c("malformed_tf") + c("malformed_ft") + c("malformed_command");
     assert_eq!(
         summary["read_errors"], malformed,
-        "read errors vs malformed messages sent"
+        "read errors vs malformed messages sent (kernel UDP counters {udp:?})"
     );
     let invalid = c("nan_pose") + c("inf_pose") + c("zero_quaternion") + c("tiny_quaternion");
     assert_eq!(
         summary["dropped_nonfinite"],
         invalid + c("ft_nonfinite") + s.nonfinite_predictions,
-        "dropped messages vs invalid ones sent"
+        "dropped messages vs invalid ones sent (kernel UDP counters {udp:?})"
     );
     assert_eq!(
         summary["wrenches_out"], answered,
@@ -1570,5 +1663,17 @@ fn soak(secs: f64, seed: u64) {
     assert!(
         last as f64 <= first as f64 * 1.25 + 4096.0,
         "RSS grew: first third peak {first} kB, last third peak {last} kB"
+    );
+    // Every valid pose answered, as often as sent. The node's counters above say
+    // it answered every pose it read; a pose it never read was lost in transport,
+    // which on loopback with the injector's deep writer histories does not happen
+    // unless the kernel drops a datagram: its UDP counters for the namespace are
+    // in the report and in this message.
+    assert!(
+        missing.is_empty(),
+        "{} of {expected} valid poses not answered as often as sent, e.g. {:?}; \
+         kernel UDP counters {udp:?}",
+        missing.len(),
+        &missing[..missing.len().min(10)]
     );
 }
