@@ -50,13 +50,13 @@ use std::io::Read;
 use std::path::{Path, PathBuf};
 
 pub use atomic::write_atomic;
-pub use text::read_text_capped;
 pub use error::{DataError, Location};
 pub use row::{
     checked_pose, segments_from_rows, split_at_time_gaps, Row, Segment, DAMAGE_COLUMN,
     NUMERIC_COLUMNS, QUATERNION_NORM_TOLERANCE, SERVO_COLUMN, SPECIMEN_COLUMN, TIME_GAP_FACTOR,
 };
 pub use sink::{create_writer, write_segments, Format, MemorySink, RowSink};
+pub use text::read_text_capped;
 
 /// Read one dataset file: `.csv` or `.leapbin` by extension; any other name by
 /// its first bytes (binary magic, else CSV).

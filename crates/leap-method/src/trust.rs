@@ -1362,7 +1362,10 @@ mod tests {
             inside_corrected as f64 / total as f64,
             inside_plain as f64 / total as f64,
         );
-        assert!((0.954..0.985).contains(&c), "corrected 2-sigma coverage {c}");
+        assert!(
+            (0.954..0.985).contains(&c),
+            "corrected 2-sigma coverage {c}"
+        );
         assert!(c > p + 0.005, "corrected {c} vs plain {p}");
         let mut white: Vec<f64> = (0..1000).map(|_| StandardNormal.sample(&mut rng)).collect();
         let (w1, w2) = band_calibration(&mut white.clone(), 1.0);

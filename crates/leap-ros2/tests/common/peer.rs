@@ -13,6 +13,23 @@ pub fn tester(name: &str) -> ros2_client::dds::Node {
         .unwrap()
 }
 
+/// [`tester`] with its spinner running on a thread of its own: ros2-client keeps
+/// the matched counts (`Publisher::get_subscription_count`) only while the node
+/// spins. Dropping the node stops the spinner; join the handle after that.
+pub fn spinning_tester(name: &str) -> (ros2_client::dds::Node, std::thread::JoinHandle<()>) {
+    let mut node = tester(name);
+    let spinner = node.spinner().unwrap();
+    let handle = std::thread::Builder::new()
+        .name(format!("{name}-spinner"))
+        .spawn(move || {
+            if let Err(e) = futures::executor::block_on(spinner.spin()) {
+                eprintln!("test node spinner stopped: {e:?}");
+            }
+        })
+        .unwrap();
+    (node, handle)
+}
+
 /// A subscription that keeps everything a test phase receives.
 pub fn deep_qos() -> QosProfile {
     QosProfile::subscription_default().history(History::KeepLast { depth: 2000 })
