@@ -13,11 +13,7 @@ mod common;
 use common::peer::{self, topic};
 
 use leap_method::{AdaptedPredictor, EnsembleWeights, Pose, TrustedWeights, Wrench};
-use leap_ros2::frames::parts_from_pose;
-use leap_ros2::msgs::{
-    Header, TfMessage, Time, Transform, TransformStamped, TriggerRequest, TriggerResponse,
-    WrenchStamped,
-};
+use leap_ros2::msgs::{Header, TfMessage, Time, TriggerRequest, TriggerResponse, WrenchStamped};
 use leap_ros2::netns::{reexec_in_private_netns, Netns};
 use leap_ros2::{msgs, sensor_qos, uniform_weights};
 use rand::SeedableRng;
@@ -33,23 +29,6 @@ impl Drop for KillOnDrop {
     fn drop(&mut self) {
         let _ = self.0.kill();
         let _ = self.0.wait();
-    }
-}
-
-fn tf(stamp: Time, pose: &Pose) -> TfMessage {
-    let (translation, rotation) = parts_from_pose(pose);
-    TfMessage {
-        transforms: vec![TransformStamped {
-            header: Header {
-                stamp,
-                frame_id: "hsa_base".into(),
-            },
-            child_frame_id: "hsa_top".into(),
-            transform: Transform {
-                translation,
-                rotation,
-            },
-        }],
     }
 }
 
@@ -183,7 +162,9 @@ weights_out = "{}"
             "no wrench from the node within 20 s; node log:\n{}",
             std::fs::read_to_string(&log_path).unwrap_or_default()
         );
-        pub_tf.publish(tf(stamp_of(next), &poses[next])).unwrap();
+        pub_tf
+            .publish(peer::tf_of_pose(stamp_of(next), &poses[next]))
+            .unwrap();
         next += 1;
         std::thread::sleep(Duration::from_millis(50));
         drain(&mut received);
@@ -197,7 +178,7 @@ weights_out = "{}"
     let mut before = AdaptedPredictor::new(&model, &uniform).unwrap();
     for _ in 0..200 {
         let st = stamp_of(next);
-        pub_tf.publish(tf(st, &poses[next])).unwrap();
+        pub_tf.publish(peer::tf_of_pose(st, &poses[next])).unwrap();
         sent.insert((st.sec, st.nanosec), poses[next]);
         next += 1;
         std::thread::sleep(Duration::from_millis(5));
@@ -251,7 +232,7 @@ weights_out = "{}"
     let t_req = Instant::now();
     let result = wait_result("adaptation", &mut || {
         let st = stamp_of(next);
-        pub_tf.publish(tf(st, &poses[next])).unwrap();
+        pub_tf.publish(peer::tf_of_pose(st, &poses[next])).unwrap();
         pub_ft
             .publish(WrenchStamped {
                 header: Header {
@@ -309,7 +290,7 @@ weights_out = "{}"
     received.clear();
     for _ in 0..100 {
         let st = stamp_of(next);
-        pub_tf.publish(tf(st, &poses[next])).unwrap();
+        pub_tf.publish(peer::tf_of_pose(st, &poses[next])).unwrap();
         sent.insert((st.sec, st.nanosec), poses[next]);
         next += 1;
         std::thread::sleep(Duration::from_millis(5));
@@ -369,7 +350,7 @@ weights_out = "{}"
             std::fs::read_to_string(&log_path).unwrap_or_default()
         );
         let st = stamp_of(next);
-        pub_tf.publish(tf(st, &poses[next])).unwrap();
+        pub_tf.publish(peer::tf_of_pose(st, &poses[next])).unwrap();
         pub_ft
             .publish(WrenchStamped {
                 header: Header {
@@ -396,7 +377,9 @@ weights_out = "{}"
     pub_cmd.publish(String::new()).unwrap();
     let result = wait_result("aborted adaptation", &mut || {
         let st = stamp_of(next);
-        pub_tf.publish(tf(st, &poses[next % poses.len()])).unwrap();
+        pub_tf
+            .publish(peer::tf_of_pose(st, &poses[next % poses.len()]))
+            .unwrap();
         next += 1;
         std::thread::sleep(Duration::from_millis(5));
     });

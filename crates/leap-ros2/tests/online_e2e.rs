@@ -8,9 +8,7 @@ mod common;
 
 use common::peer::{self, topic};
 
-use leap_method::Pose;
-use leap_ros2::frames::parts_from_pose;
-use leap_ros2::msgs::{Header, TfMessage, Time, Transform, TransformStamped, WrenchStamped};
+use leap_ros2::msgs::{Header, TfMessage, Time, WrenchStamped};
 use leap_ros2::netns::{reexec_in_private_netns, Netns};
 use leap_ros2::{msgs, sensor_qos};
 use rand::SeedableRng;
@@ -22,23 +20,6 @@ impl Drop for KillOnDrop {
     fn drop(&mut self) {
         let _ = self.0.kill();
         let _ = self.0.wait();
-    }
-}
-
-fn tf(stamp: Time, pose: &Pose) -> TfMessage {
-    let (translation, rotation) = parts_from_pose(pose);
-    TfMessage {
-        transforms: vec![TransformStamped {
-            header: Header {
-                stamp,
-                frame_id: "hsa_base".into(),
-            },
-            child_frame_id: "hsa_top".into(),
-            transform: Transform {
-                translation,
-                rotation,
-            },
-        }],
     }
 }
 
@@ -131,7 +112,7 @@ weights_out = "{}"
     let mut next = 0usize;
     let send = |next: &mut usize, wrench: [f64; 6]| {
         let st = stamp_of(*next);
-        pub_tf.publish(tf(st, &poses[*next])).unwrap();
+        pub_tf.publish(peer::tf_of_pose(st, &poses[*next])).unwrap();
         pub_ft
             .publish(WrenchStamped {
                 header: Header {

@@ -43,8 +43,8 @@ use leap_method::synthetic::SyntheticProblem;
 use leap_method::{AdaptedPredictor, LeapModel, Pose, TrustedWeights, Wrench};
 use leap_ros2::frames::{parts_from_pose, pose_from_parts};
 use leap_ros2::msgs::{
-    self, type_names as tn, Header, PoseStamped, Quaternion, TfMessage, Time, Transform,
-    TransformStamped, Vector3, WrenchStamped,
+    self, type_names as tn, Header, PoseStamped, Quaternion, TfMessage, Time, Vector3,
+    WrenchStamped,
 };
 use leap_ros2::netns::{reexec_in_private_netns, Netns};
 use leap_ros2::{sensor_qos, uniform_weights};
@@ -134,22 +134,6 @@ fn decodes<T: serde::de::DeserializeOwned>(b: &[u8]) -> bool {
     [b, &padded[..]].iter().any(|b| {
         ros2_client::dds::rustdds::cdr_encoding::from_bytes::<T, byteorder::LittleEndian>(b).is_ok()
     })
-}
-
-fn tf_msg(stamp: Time, t: Vector3, q: Quaternion) -> TfMessage {
-    TfMessage {
-        transforms: vec![TransformStamped {
-            header: Header {
-                stamp,
-                frame_id: "hsa_base".into(),
-            },
-            child_frame_id: "hsa_top".into(),
-            transform: Transform {
-                translation: t,
-                rotation: q,
-            },
-        }],
-    }
 }
 
 fn ft_msg(stamp: Time, w: Wrench) -> WrenchStamped {
@@ -539,7 +523,7 @@ impl Soak {
             Fault::None | Fault::Duplicate => {
                 let copies = if fault == Fault::Duplicate { 2 } else { 1 };
                 for _ in 0..copies {
-                    self.inj().tf.publish(tf_msg(st, t, q)).unwrap();
+                    self.inj().tf.publish(peer::tf_base_top(st, t, q)).unwrap();
                 }
                 self.record(st, t, q, copies);
                 self.count(
@@ -558,9 +542,12 @@ impl Soak {
                 let pose2 = self.pool[n2 as usize % self.pool.len()];
                 let st2 = self.stamp(n2);
                 let (t2, q2) = parts_from_pose(&pose2);
-                self.inj().tf.publish(tf_msg(st2, t2, q2)).unwrap();
+                self.inj()
+                    .tf
+                    .publish(peer::tf_base_top(st2, t2, q2))
+                    .unwrap();
                 self.record(st2, t2, q2, 1);
-                self.inj().tf.publish(tf_msg(st, t, q)).unwrap();
+                self.inj().tf.publish(peer::tf_base_top(st, t, q)).unwrap();
                 self.record(st, t, q, 1);
                 self.count("out_of_order_pair", 1);
             }
@@ -571,7 +558,7 @@ impl Soak {
                     z: q.z * s,
                     w: q.w * s,
                 };
-                self.inj().tf.publish(tf_msg(st, t, qs)).unwrap();
+                self.inj().tf.publish(peer::tf_base_top(st, t, qs)).unwrap();
                 self.record(st, t, qs, 1);
                 // The node must read it as the unit rotation it scales.
                 let back = self.sent[&key(st)].pose;
@@ -589,7 +576,7 @@ impl Soak {
                     y: -1e300,
                     z: 1e300,
                 };
-                self.inj().tf.publish(tf_msg(st, ta, q)).unwrap();
+                self.inj().tf.publish(peer::tf_base_top(st, ta, q)).unwrap();
                 self.record(st, ta, q, 1);
                 self.count("absurd_translation", 1);
             }
@@ -624,7 +611,10 @@ impl Soak {
                     }
                 };
                 assert!(pose_from_parts(&tb, &qb).is_none());
-                self.inj().tf.publish(tf_msg(st, tb, qb)).unwrap();
+                self.inj()
+                    .tf
+                    .publish(peer::tf_base_top(st, tb, qb))
+                    .unwrap();
                 self.invalid.insert(key(st));
                 self.count(name, 1);
             }
@@ -960,7 +950,7 @@ impl Soak {
     fn malformed_bytes(&mut self, which: usize) -> Vec<u8> {
         let r = &mut self.rng;
         let valid = match which {
-            0 => cdr(&tf_msg(
+            0 => cdr(&peer::tf_base_top(
                 Time::from_nanos(5),
                 Vector3::from_array([0.0, 0.0, 0.1]),
                 Quaternion::default(),

@@ -51,3 +51,34 @@ pub fn topic(node: &ros2_client::dds::Node, n: &str, ty: &str, q: &QosProfile) -
     )
     .unwrap()
 }
+
+/// A /tf message with the one edge `hsa_base -> hsa_top` that the single-HSA tests drive.
+pub fn tf_base_top(
+    stamp: leap_ros2::msgs::Time,
+    translation: leap_ros2::msgs::Vector3,
+    rotation: leap_ros2::msgs::Quaternion,
+) -> leap_ros2::msgs::TfMessage {
+    use leap_ros2::msgs::{Header, TfMessage, Transform, TransformStamped};
+    TfMessage {
+        transforms: vec![TransformStamped {
+            header: Header {
+                stamp,
+                frame_id: "hsa_base".into(),
+            },
+            child_frame_id: "hsa_top".into(),
+            transform: Transform {
+                translation,
+                rotation,
+            },
+        }],
+    }
+}
+
+/// [`tf_base_top`] of a pose.
+pub fn tf_of_pose(
+    stamp: leap_ros2::msgs::Time,
+    pose: &leap_method::Pose,
+) -> leap_ros2::msgs::TfMessage {
+    let (translation, rotation) = leap_ros2::frames::parts_from_pose(pose);
+    tf_base_top(stamp, translation, rotation)
+}
