@@ -30,7 +30,7 @@ mod common;
 
 use leap_method::{AdaptedPredictor, EnsembleWeights, Pose, Wrench};
 use leap_ros2::frames::parts_from_pose;
-use leap_ros2::netns::{reexec_in_private_netns, Netns, INNER_ENV, SKIP_ENV};
+use leap_ros2::netns::{INNER_ENV, SKIP_ENV};
 use leap_ros2::uniform_weights;
 use nalgebra::{Isometry3, Vector3};
 use rand::SeedableRng;
@@ -139,19 +139,8 @@ fn cyclone_dds_peer_talks_to_the_node() {
             ),
         }
     }
-    match reexec_in_private_netns(&[
-        "cyclone_dds_peer_talks_to_the_node",
-        "--exact",
-        "--nocapture",
-        "--test-threads=1",
-    ]) {
-        Ok(Netns::Inside) => {}
-        Ok(Netns::RanInside) => return,
-        Ok(Netns::Skipped) => {
-            eprintln!("skipped: {SKIP_ENV}=1");
-            return;
-        }
-        Err(e) => panic!("{e}"),
+    if !common::inside_private_netns("cyclone_dds_peer_talks_to_the_node", &[]) {
+        return;
     }
     let t0 = Instant::now();
     let dir = tempfile::tempdir().unwrap();
@@ -394,16 +383,8 @@ fn cyclone_dds_peer_drives_the_wrist() {
             ),
         }
     }
-    match reexec_in_private_netns(&[
-        "cyclone_dds_peer_drives_the_wrist",
-        "--exact",
-        "--nocapture",
-        "--test-threads=1",
-    ]) {
-        Ok(Netns::Inside) => {}
-        Ok(Netns::RanInside) => return,
-        Ok(Netns::Skipped) => return eprintln!("skipped: {SKIP_ENV}=1"),
-        Err(e) => panic!("{e}"),
+    if !common::inside_private_netns("cyclone_dds_peer_drives_the_wrist", &[]) {
+        return;
     }
     let t0 = Instant::now();
     let dir = tempfile::tempdir().unwrap();

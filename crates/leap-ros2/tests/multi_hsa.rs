@@ -9,7 +9,6 @@ mod common;
 use leap_method::{AdaptedPredictor, Pose, Wrench};
 use leap_ros2::frames::{parts_from_pose, wrench_in_frame};
 use leap_ros2::msgs::{type_names as tn, Header, PoseStamped, Time, WrenchStamped};
-use leap_ros2::netns::{reexec_in_private_netns, Netns};
 use leap_ros2::{
     make_context, msgs, run_model_node, sensor_qos, uniform_weights, ActuatorConfig,
     FixedTransform, NodeConfig, PoseSource, TotalConfig,
@@ -76,16 +75,8 @@ fn wait_for(
 
 #[test]
 fn two_actuators_and_their_total() {
-    match reexec_in_private_netns(&[
-        "two_actuators_and_their_total",
-        "--exact",
-        "--nocapture",
-        "--test-threads=1",
-    ]) {
-        Ok(Netns::Inside) => {}
-        Ok(Netns::RanInside) => return,
-        Ok(Netns::Skipped) => return eprintln!("skipped: LEAP_SKIP_DDS_TESTS=1"),
-        Err(e) => panic!("{e}"),
+    if !common::inside_private_netns("two_actuators_and_their_total", &[]) {
+        return;
     }
     let dir = tempfile::tempdir().unwrap();
     let (model, _) = common::tiny_model();

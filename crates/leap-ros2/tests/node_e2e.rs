@@ -14,7 +14,6 @@ use common::peer::{self, topic};
 
 use leap_method::{AdaptedPredictor, EnsembleWeights, Pose, TrustedWeights, Wrench};
 use leap_ros2::msgs::{Header, TfMessage, Time, TriggerRequest, TriggerResponse, WrenchStamped};
-use leap_ros2::netns::{reexec_in_private_netns, Netns};
 use leap_ros2::{msgs, sensor_qos, uniform_weights};
 use rand::SeedableRng;
 use ros2_client::dds::ServiceMapping;
@@ -40,19 +39,8 @@ fn close(a: &Wrench, b: &Wrench) -> bool {
 
 #[test]
 fn node_round_trip_over_dds() {
-    match reexec_in_private_netns(&[
-        "node_round_trip_over_dds",
-        "--exact",
-        "--nocapture",
-        "--test-threads=1",
-    ]) {
-        Ok(Netns::Inside) => {}
-        Ok(Netns::RanInside) => return,
-        Ok(Netns::Skipped) => {
-            eprintln!("skipped: LEAP_SKIP_DDS_TESTS=1");
-            return;
-        }
-        Err(e) => panic!("{e}"),
+    if !common::inside_private_netns("node_round_trip_over_dds", &[]) {
+        return;
     }
     let t0 = Instant::now();
     let dir = tempfile::tempdir().unwrap();

@@ -9,7 +9,6 @@ mod common;
 use common::peer::{self, topic};
 
 use leap_ros2::msgs::{Header, TfMessage, Time, WrenchStamped};
-use leap_ros2::netns::{reexec_in_private_netns, Netns};
 use leap_ros2::{msgs, sensor_qos};
 use rand::SeedableRng;
 use std::process::{Child, Command, Stdio};
@@ -25,19 +24,11 @@ impl Drop for KillOnDrop {
 
 #[test]
 fn online_node_detects_a_damage_event_and_holds_through_a_frozen_sensor() {
-    match reexec_in_private_netns(&[
+    if !common::inside_private_netns(
         "online_node_detects_a_damage_event_and_holds_through_a_frozen_sensor",
-        "--exact",
-        "--nocapture",
-        "--test-threads=1",
-    ]) {
-        Ok(Netns::Inside) => {}
-        Ok(Netns::RanInside) => return,
-        Ok(Netns::Skipped) => {
-            eprintln!("skipped: LEAP_SKIP_DDS_TESTS=1");
-            return;
-        }
-        Err(e) => panic!("{e}"),
+        &[],
+    ) {
+        return;
     }
     let dir = tempfile::tempdir().unwrap();
     let (model, problem) = common::tiny_model();

@@ -46,7 +46,6 @@ use leap_ros2::msgs::{
     self, type_names as tn, Header, PoseStamped, Quaternion, TfMessage, Time, Vector3,
     WrenchStamped,
 };
-use leap_ros2::netns::{reexec_in_private_netns, Netns};
 use leap_ros2::{sensor_qos, uniform_weights};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -1210,18 +1209,9 @@ impl Soak {
 }
 
 fn soak_entry(test: &str, default_s: f64, ignored: bool) {
-    let mut args = vec![test, "--exact", "--nocapture", "--test-threads=1"];
-    if ignored {
-        args.push("--ignored");
-    }
-    match reexec_in_private_netns(&args) {
-        Ok(Netns::Inside) => {}
-        Ok(Netns::RanInside) => return,
-        Ok(Netns::Skipped) => {
-            eprintln!("skipped: LEAP_SKIP_DDS_TESTS=1");
-            return;
-        }
-        Err(e) => panic!("{e}"),
+    let extra: &[&str] = if ignored { &["--ignored"] } else { &[] };
+    if !common::inside_private_netns(test, extra) {
+        return;
     }
     let secs = match std::env::var("LEAP_SOAK_SECONDS") {
         Ok(v) => v

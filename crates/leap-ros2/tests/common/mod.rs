@@ -4,6 +4,27 @@
 pub mod peer;
 pub mod wrist;
 
+use leap_ros2::netns::{reexec_in_private_netns, Netns, SKIP_ENV};
+
+/// Runs the test `test` of this binary (by its exact name) in a private network namespace,
+/// so DDS discovery stays off every real interface: true inside the namespace, where the
+/// test body goes on; false outside, once the copy inside has passed, or when
+/// `LEAP_SKIP_DDS_TESTS=1`. A failure inside (or of the re-exec) panics here.
+#[allow(dead_code)]
+pub fn inside_private_netns(test: &str, extra: &[&str]) -> bool {
+    let mut args = vec![test, "--exact", "--nocapture", "--test-threads=1"];
+    args.extend_from_slice(extra);
+    match reexec_in_private_netns(&args) {
+        Ok(Netns::Inside) => true,
+        Ok(Netns::RanInside) => false,
+        Ok(Netns::Skipped) => {
+            eprintln!("skipped: {SKIP_ENV}=1");
+            false
+        }
+        Err(e) => panic!("{e}"),
+    }
+}
+
 use leap_method::synthetic::SyntheticProblem;
 use leap_method::{Activation, EnsembleConfig, LeapModel, ModelConfig, NoProgress, TrainConfig};
 
