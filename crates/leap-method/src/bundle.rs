@@ -52,6 +52,7 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), LeapError> {
         .file_name()
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_else(|| "out".into());
+    remove_stale_temporaries(dir, &name);
     let tmp = dir.join(format!(
         ".{name}.tmp-{}-{}",
         std::process::id(),
@@ -68,6 +69,33 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), LeapError> {
         return Err(LeapError::io(path, e));
     }
     Ok(())
+}
+
+/// Removes the temporary files that an earlier writer of `name` in `dir` left when it was
+/// killed inside a save (`.NAME.tmp-PID-N` of a process that no longer runs), so a node
+/// restarted after crashes does not collect them beside its weights. Only on Linux, where
+/// `/proc/PID` tells whether the writer still runs; files of a live writer are left alone,
+/// and any error just leaves the file where it is.
+fn remove_stale_temporaries(dir: &Path, name: &str) {
+    if !cfg!(target_os = "linux") {
+        return;
+    }
+    let prefix = format!(".{name}.tmp-");
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return;
+    };
+    for entry in entries.flatten() {
+        let file = entry.file_name();
+        let Some(rest) = file.to_str().and_then(|f| f.strip_prefix(&prefix)) else {
+            continue;
+        };
+        let Some(pid) = rest.split('-').next().and_then(|p| p.parse::<u32>().ok()) else {
+            continue;
+        };
+        if pid != std::process::id() && !Path::new(&format!("/proc/{pid}")).exists() {
+            let _ = std::fs::remove_file(entry.path());
+        }
+    }
 }
 
 #[derive(Serialize, Deserialize)]

@@ -637,3 +637,27 @@ fn intact_mlp_baseline_has_no_latent_and_needs_intact_data() {
         .collect();
     assert!(train_intact_mlp(&p.scheme, &damaged, &mc, &tc, &NoProgress).is_err());
 }
+
+/// A kill inside a save leaves `.NAME.tmp-PID-N` beside the file (the node's soak sees it
+/// in about 3 of 100 kills); the next save by another process removes those of writers
+/// that no longer run and keeps the rest (a live writer's, other files' temporaries).
+#[test]
+fn a_save_removes_the_temporaries_of_dead_writers() {
+    let dir = tempfile::tempdir().unwrap();
+    let target = dir.path().join("w.json");
+    // 4294967 is above Linux's largest pid (2^22), so no such process runs.
+    let dead = dir.path().join(".w.json.tmp-4294967-0");
+    let live = dir
+        .path()
+        .join(format!(".w.json.tmp-{}-999", std::process::id()));
+    let other = dir.path().join(".other.json.tmp-4294967-0");
+    for f in [&dead, &live, &other] {
+        std::fs::write(f, b"{half a file").unwrap();
+    }
+    bundle::write_atomic(&target, b"{}").unwrap();
+    assert_eq!(std::fs::read(&target).unwrap(), b"{}");
+    if cfg!(target_os = "linux") {
+        assert!(!dead.exists(), "the dead writer's temporary is still there");
+    }
+    assert!(live.exists() && other.exists());
+}
