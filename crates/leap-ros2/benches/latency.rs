@@ -11,10 +11,7 @@
 mod common;
 
 use criterion::Criterion;
-use leap_ros2::frames::parts_from_pose;
-use leap_ros2::msgs::{
-    type_names as tn, Header, TfMessage, Time, Transform, TransformStamped, WrenchStamped,
-};
+use leap_ros2::msgs::{type_names as tn, TfMessage, Time, WrenchStamped};
 use leap_ros2::netns::{reexec_in_private_netns, Netns};
 use leap_ros2::{make_context, run_model_node, sensor_qos, NodeConfig};
 use rand::SeedableRng;
@@ -83,20 +80,7 @@ fn main() {
     let mut round_trip = || -> Option<Duration> {
         k += 1;
         let stamp = Time { sec: 1, nanosec: k };
-        let (translation, rotation) = parts_from_pose(&poses[k as usize % poses.len()]);
-        let msg = TfMessage {
-            transforms: vec![TransformStamped {
-                header: Header {
-                    stamp,
-                    frame_id: "hsa_base".into(),
-                },
-                child_frame_id: "hsa_top".into(),
-                transform: Transform {
-                    translation,
-                    rotation,
-                },
-            }],
-        };
+        let msg = common::peer::tf_of_pose(stamp, &poses[k as usize % poses.len()]);
         let t = Instant::now();
         pub_tf.publish(msg).unwrap();
         loop {
