@@ -37,6 +37,9 @@ pub(crate) struct CsvSink {
     writer: csv::Writer<NamedTempFile>,
     /// Decided by the first row: whether the header has `servo_rad`.
     servo_column: Option<bool>,
+    /// The header gets `servo_rad` even if the first row has no servo angle (a writer
+    /// that knows all its rows: later segments may have one).
+    servo_declared: bool,
     record: ByteRecord,
     rows: u64,
     time: TimeCheck,
@@ -52,10 +55,18 @@ impl CsvSink {
             path: path.to_path_buf(),
             writer,
             servo_column: None,
+            servo_declared: false,
             record: ByteRecord::new(),
             rows: 0,
             time: TimeCheck::default(),
         })
+    }
+
+    /// A header with `servo_rad` whatever the first row (empty cells where a row has no
+    /// servo angle).
+    pub(crate) fn with_servo_column(mut self, servo: bool) -> CsvSink {
+        self.servo_declared = servo;
+        self
     }
 
     fn csv_err(&self, e: csv::Error) -> DataError {
@@ -71,7 +82,7 @@ impl RowSink for CsvSink {
         let servo_column = match self.servo_column {
             Some(s) => s,
             None => {
-                let s = row.servo_rad.is_some();
+                let s = row.servo_rad.is_some() || self.servo_declared;
                 let mut header: Vec<&str> = NUMERIC_COLUMNS.to_vec();
                 if s {
                     header.push(SERVO_COLUMN);
@@ -120,6 +131,9 @@ impl RowSink for CsvSink {
         if this.servo_column.is_none() {
             // No rows: still a valid file with a header.
             let mut header: Vec<&str> = NUMERIC_COLUMNS.to_vec();
+            if this.servo_declared {
+                header.push(SERVO_COLUMN);
+            }
             header.extend([SPECIMEN_COLUMN, DAMAGE_COLUMN]);
             this.writer
                 .write_record(&header)

@@ -81,8 +81,18 @@ pub fn create_writer(path: &Path, format: Format) -> Result<Box<dyn RowSink>, Da
 }
 
 /// Write whole segments to a file (convenience over [`create_writer`]).
+///
+/// A CSV gets the `servo_rad` column when any segment has servo angles, not only when
+/// the first does: the reader accepts a file whose first segment has none and a later
+/// one has, so this writes back everything the reader reads.
 pub fn write_segments(path: &Path, format: Format, segments: &[Segment]) -> Result<(), DataError> {
-    let mut w = create_writer(path, format)?;
+    let mut w: Box<dyn RowSink> = match format {
+        Format::Csv => {
+            let servo = segments.iter().any(|s| s.servo_rad.is_some());
+            Box::new(crate::csv_io::CsvSink::create(path)?.with_servo_column(servo))
+        }
+        Format::Binary => create_writer(path, format)?,
+    };
     for seg in segments {
         for row in seg.rows() {
             w.push(&row)?;

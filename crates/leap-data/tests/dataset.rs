@@ -140,6 +140,28 @@ fn servo_column_follows_the_first_row() {
     assert!(!q.exists());
 }
 
+/// Found by the `dataset_csv` fuzz target: the reader accepts a CSV whose first rows
+/// have an empty servo cell and a later row a servo angle (two segments), and
+/// `write_segments` refused to write those segments back because the streaming
+/// writer's header follows the first row. Whole segments now decide the header.
+#[test]
+fn segments_whose_first_has_no_servo_write_back() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("s.csv");
+    let text = "t_s,px_m,py_m,pz_m,qw,qx,qy,qz,fx_n,fy_n,fz_n,tx_nm,ty_nm,tz_nm,servo_rad,specimen,damage\n\
+                0.0,0,0,0.1,1,0,0,0,0.1,0,3.5,0,0,0,,s1,\n\
+                0.03,0,0,0.1,1,0,0,0,0.2,0,3.0,0,0,0,0.8,s1,\n";
+    std::fs::write(&p, text).unwrap();
+    let segs = read_dataset(&p).unwrap();
+    assert_eq!(segs.len(), 2);
+    assert!(segs[0].servo_rad.is_none() && segs[1].servo_rad.is_some());
+    for format in [Format::Csv, Format::Binary] {
+        let q = dir.path().join(format!("back.{}", format.extension()));
+        write_segments(&q, format, &segs).unwrap();
+        assert_eq!(read_dataset(&q).unwrap(), segs, "{format:?}");
+    }
+}
+
 #[test]
 fn writers_leave_nothing_unless_finished() {
     let dir = tempfile::tempdir().unwrap();
