@@ -38,6 +38,7 @@ pub mod predict;
 pub mod progress;
 pub mod reference;
 pub mod scheme;
+pub mod step_test;
 pub mod synthetic;
 pub mod train;
 pub mod trust;

@@ -36,7 +36,19 @@
 //! the size of a member's output squared: `prior_strength` is the prior's share of the
 //! memory's energy per column.
 //!
-//! **Change detection: CUSUM on the normalised a priori residual.** Before the update,
+//! **Change detection, first: the step test** ([`crate::step_test`]). A cut changes the
+//! lattice between two samples, so the measured wrench jumps while the prediction (a
+//! smooth function of a smooth pose path) does not. Per component, a local line through
+//! the last L = 2 a priori residuals before a boundary and one through the L after it
+//! give the jump `J_c`; `u_c^2 = J_c^2 / (sigma_J,c^2 + beta^2 Jp_c^2)` (`Jp` the same for
+//! the prediction, `sigma_J` the noise's spread of `J`, robust) is chi-square with one
+//! degree of freedom under noise alone, and `max_c u_c^2 > step_threshold` (36) is an
+//! alarm. On the twin this catches 16-17 of 24 vertical cuts within 30 ms and raised no
+//! false alarm in 90 minutes of intact streams (docs/online.md); what it cannot see is a
+//! cut at a moment when the cut part carries no load, and a burn's gradual softening.
+//!
+//! **Change detection, second: CUSUM on the normalised a priori residual**, a backstop
+//! for large persistent changes. Before the update,
 //! the residual `e_c = y_c - m^T a` is the error of the weights so far on a sample they
 //! have not seen. Per component, `u_c^2 = e_c^2 / sigma_c^2`, where `sigma_c^2` is a
 //! slow exponential average of `e_c^2` (time constant `noise_time_constant_samples`,
@@ -46,14 +58,17 @@
 //! `g > threshold`: an intact actuator gives `E[u^2] = 1` and `g` stays near 0; a damage
 //! that multiplies the pooled residual variance by r adds about `r - 1 - drift` per
 //! sample, so the alarm comes after `threshold / (r - 1 - drift)` samples. `clip` keeps
-//! one outlier from raising an alarm alone. (Per-component statistics were tried first:
+//! one outlier from raising an alarm alone. Its default threshold (5000) is high: on the
+//! twin, ordinary motion changes the residual variance as much as most damages, and at
+//! 400 it raised 16 false alarms per hour; at 5000 it only answers changes that
+//! multiply the residual variance by tens. (Per-component statistics were tried first:
 //! on the twin, one component's motion-dependent misfit alone raised alarms several
-//! times a minute; see docs/online.md.) On an alarm the event (time, the components
-//! whose variance ratio since `g` left zero exceeds `1 + drift`, those ratios) is
-//! recorded, every component's weight
-//! covariance is multiplied by `alarm_inflation` (R and d scaled by its inverse square
-//! root: the weights stay, their confidence drops, so the new damage's samples move them
-//! at once), and the detector holds off for `holdoff_samples` while the weights
+//! times a minute; see docs/online.md.) On an alarm of either test the event (time,
+//! which test, the components whose variance ratio since `g` left zero exceeds
+//! `1 + drift` or whose step statistic exceeds its threshold, both statistics) is
+//! recorded, every component's weight covariance is multiplied by `alarm_inflation`
+//! (R and d scaled by its inverse square root: the weights stay, their confidence
+//! drops, so the new damage's samples move them at once), and the detector holds off for `holdoff_samples` while the weights
 //! re-adapt; at the end of the hold-off `sigma_c^2` restarts from the second half of it,
 //! the new normal.
 //!
@@ -69,6 +84,7 @@
 
 use crate::adapt::{ensemble_forward, solve_with_prior, AdaptConfig, EnsembleBuffers, WeightSolve};
 use crate::features::{build_inputs, WRENCH_DIM};
+use crate::step_test::StepTest;
 use crate::{EnsembleWeights, LeapError, LeapModel, Pose, Wrench};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -91,17 +107,60 @@ pub struct DetectorConfig {
     pub warmup_samples: usize,
     /// Samples without detection after an alarm, while the weights re-adapt.
     pub holdoff_samples: usize,
+    /// Alarm level of the step test on `max_c u_c^2` (chi-square, 1 degree of freedom
+    /// under noise alone; see [`crate::step_test`]); 0 turns the step test off.
+    #[serde(default = "default_step_threshold")]
+    pub step_threshold: f64,
+    /// Samples on each side of the step test's boundary (L >= 2).
+    #[serde(default = "default_step_half_window")]
+    pub step_half_window: usize,
+    /// `beta`: share of the prediction's own jump that a residual jump may have without
+    /// counting (caps the statistic at `1 / beta^2` when the prediction jumps).
+    #[serde(default = "default_step_prediction_share")]
+    pub step_prediction_share: f64,
+    /// `kappa`: share of the prediction's recent jitter (its mean `Jp^2` over 20
+    /// samples) counted as expected residual jitter.
+    #[serde(default = "default_step_jitter_share")]
+    pub step_jitter_share: f64,
+    /// A longer time step between good samples restarts the step test (s).
+    #[serde(default = "default_step_max_gap_s")]
+    pub step_max_gap_s: f64,
+}
+
+fn default_step_threshold() -> f64 {
+    36.0
+}
+
+fn default_step_half_window() -> usize {
+    2
+}
+
+fn default_step_prediction_share() -> f64 {
+    0.25
+}
+
+fn default_step_jitter_share() -> f64 {
+    0.3
+}
+
+fn default_step_max_gap_s() -> f64 {
+    0.1
 }
 
 impl Default for DetectorConfig {
     fn default() -> Self {
         DetectorConfig {
             drift: 2.0,
-            threshold: 400.0,
+            threshold: 5000.0,
             clip: 25.0,
             noise_time_constant_samples: 6000.0,
             warmup_samples: 500,
             holdoff_samples: 1000,
+            step_threshold: default_step_threshold(),
+            step_half_window: default_step_half_window(),
+            step_prediction_share: default_step_prediction_share(),
+            step_jitter_share: default_step_jitter_share(),
+            step_max_gap_s: default_step_max_gap_s(),
         }
     }
 }
@@ -179,6 +238,27 @@ impl OnlineConfig {
             return bad(format!(
                 "detector: drift >= 0, threshold > 0, clip > 1 + drift and a noise time \
                  constant >= 1 sample are required, got {d:?}"
+            ));
+        }
+        let step_ok = d.step_threshold.is_finite()
+            && d.step_threshold >= 0.0
+            && (2..=50).contains(&d.step_half_window)
+            && d.step_prediction_share.is_finite()
+            && d.step_prediction_share >= 0.0
+            && d.step_jitter_share.is_finite()
+            && d.step_jitter_share >= 0.0
+            && d.step_max_gap_s.is_finite()
+            && d.step_max_gap_s > 0.0;
+        if !step_ok {
+            return bad(format!(
+                "detector: step_threshold >= 0 (0 = off), step_half_window in 2..=50, \
+                 step_prediction_share >= 0, step_jitter_share >= 0 and step_max_gap_s > 0 \
+                 are required, got {} / {} / {} / {} / {}",
+                d.step_threshold,
+                d.step_half_window,
+                d.step_prediction_share,
+                d.step_jitter_share,
+                d.step_max_gap_s
             ));
         }
         Ok(())
@@ -351,13 +431,35 @@ pub enum SampleStatus {
 pub struct DetectedEvent {
     /// Time of the alarm (the sample's own time stamp, s).
     pub t_s: f64,
-    /// Components whose variance ratio since the statistic left zero exceeds `1 + drift`.
+    /// Components whose variance ratio since the statistic left zero exceeds `1 + drift`
+    /// or whose step statistic exceeds the step threshold.
     pub components: Vec<String>,
     /// Per component: mean normalised squared residual since its CUSUM left zero (the
     /// residual variance ratio against the normal before; 0 for components not named).
     pub variance_ratio: [f64; 6],
     /// The pooled CUSUM statistic at the alarm (one value, repeated per component).
     pub statistic: [f64; 6],
+    /// Which test raised the alarm: "step" (the wrench jumped while the prediction did
+    /// not) or "cusum" (the residual variance rose).
+    #[serde(default = "cusum")]
+    pub test: String,
+    /// The step test's `u_c^2` at the alarm (0 for a CUSUM alarm or with it off).
+    #[serde(default)]
+    pub step_statistic: [f64; 6],
+}
+
+fn cusum() -> String {
+    "cusum".into()
+}
+
+/// What the detector reports on an alarm (the event without its time).
+#[derive(Clone, Debug)]
+struct Alarm {
+    named: [bool; 6],
+    ratio: [f64; 6],
+    statistic: [f64; 6],
+    test: &'static str,
+    step: [f64; 6],
 }
 
 /// Result of one [`OnlineAdapter::push`].
@@ -382,11 +484,19 @@ struct ChangeDetector {
     holdoff_left: usize,
     rebase_sum: [f64; 6],
     rebase_n: f64,
+    step: StepTest,
 }
 
 impl ChangeDetector {
     fn new(cfg: DetectorConfig) -> ChangeDetector {
         ChangeDetector {
+            step: StepTest::new(
+                cfg.step_half_window,
+                cfg.step_prediction_share,
+                cfg.step_jitter_share,
+                cfg.step_max_gap_s,
+                cfg.noise_time_constant_samples,
+            ),
             cfg,
             var: [0.0; 6],
             g: [0.0; 6],
@@ -399,10 +509,17 @@ impl ChangeDetector {
         }
     }
 
-    /// One residual; Some(event without time) on an alarm.
-    fn update(&mut self, e: &[f64; 6]) -> Option<([bool; 6], [f64; 6], [f64; 6])> {
+    /// A gap in the good samples (fault, missing reference): the step test restarts.
+    fn gap(&mut self) {
+        self.step.restart();
+    }
+
+    /// One residual `e` of the prediction `p` at `t_s`; Some on an alarm.
+    fn update(&mut self, t_s: f64, e: &[f64; 6], p: &[f64; 6]) -> Option<Alarm> {
         let cfg = &self.cfg;
-        if self.seen < cfg.warmup_samples.max(1) {
+        let in_warmup = self.seen < cfg.warmup_samples.max(1);
+        let step = self.step.push(t_s, e, p, self.holdoff_left == 0);
+        if in_warmup {
             // The weights settle during the warm-up: the variance follows its recent
             // samples (the last quarter of the warm-up), not its start.
             self.seen += 1;
@@ -452,7 +569,9 @@ impl ChangeDetector {
             }
         }
         self.g = [g; 6];
-        if g <= h {
+        let step_alarm = cfg.step_threshold > 0.0
+            && step.is_some_and(|u| u.iter().any(|v| *v > cfg.step_threshold));
+        if g <= h && !step_alarm {
             return None;
         }
         let ratio: [f64; 6] = std::array::from_fn(|c| {
@@ -462,7 +581,11 @@ impl ChangeDetector {
                 0.0
             }
         });
-        let named: [bool; 6] = std::array::from_fn(|c| ratio[c] > 1.0 + cfg.drift);
+        let step = step.unwrap_or([0.0; 6]);
+        let test = if g > h { "cusum" } else { "step" };
+        let named: [bool; 6] = std::array::from_fn(|c| {
+            ratio[c] > 1.0 + cfg.drift || (cfg.step_threshold > 0.0 && step[c] > cfg.step_threshold)
+        });
         let stat = self.g;
         self.g = [0.0; 6];
         self.run_sum = [0.0; 6];
@@ -470,7 +593,13 @@ impl ChangeDetector {
         self.holdoff_left = cfg.holdoff_samples;
         self.rebase_sum = [0.0; 6];
         self.rebase_n = 0.0;
-        Some((named, ratio, stat))
+        Some(Alarm {
+            named,
+            ratio,
+            statistic: stat,
+            test,
+            step,
+        })
     }
 }
 
@@ -655,9 +784,11 @@ impl OnlineAdapter {
         }
         let prediction = self.predict(members);
         let Some(reference) = reference else {
+            self.detector.gap();
             return Ok(self.step(prediction, SampleStatus::NoReference, None));
         };
         if reference.iter().any(|v| !v.is_finite()) {
+            self.detector.gap();
             self.faults += 1;
             self.last_reference = None;
             self.repeats = 0;
@@ -674,22 +805,25 @@ impl OnlineAdapter {
         }
         self.last_reference = Some(*reference);
         if self.repeats + 1 >= self.cfg.frozen_samples {
+            self.detector.gap();
             self.faults += 1;
             return Ok(self.step(prediction, SampleStatus::Fault(SensorFault::Frozen), None));
         }
         let residual: [f64; 6] = std::array::from_fn(|c| reference[c] - prediction[c]);
-        let alarm = self.detector.update(&residual).map(|(named, ratio, stat)| {
+        let alarm = self.detector.update(t_s, &residual, &prediction).map(|a| {
             for r in &mut self.rls {
                 r.inflate(self.cfg.alarm_inflation);
             }
             DetectedEvent {
                 t_s,
                 components: (0..6)
-                    .filter(|&c| named[c])
+                    .filter(|&c| a.named[c])
                     .map(|c| COMPONENT[c].to_string())
                     .collect(),
-                variance_ratio: ratio,
-                statistic: stat,
+                variance_ratio: a.ratio,
+                statistic: a.statistic,
+                test: a.test.to_string(),
+                step_statistic: a.step,
             }
         });
         for c in 0..6 {
@@ -1136,6 +1270,60 @@ mod tests {
         assert!(a.components.contains(&"fz".to_string()), "{a:?}");
         // The weights follow the change afterwards.
         assert!((ad.weights()[0][2] - 1.5).abs() < 0.05);
+    }
+
+    /// Smooth member outputs (a hand moving the actuator), a misfit of 10% that the
+    /// weights cannot fit and that changes as fast as the prediction, and at 60 s a cut:
+    /// Fz drops by 0.4 N (20 noise sigmas, a tenth of the signal's range) between two
+    /// samples. The step test flags it within 50 ms and never fires before it; the
+    /// variance test alone (step test off) takes longer than half a second or misses it.
+    #[test]
+    fn a_cut_is_flagged_by_the_step_test_at_once_and_smooth_misfit_is_not() {
+        let m = 3;
+        let w = vec![[1.0 / 3.0; 6]; m];
+        let run = |step_threshold: f64| {
+            let cfg = OnlineConfig {
+                detector: DetectorConfig {
+                    step_threshold,
+                    ..DetectorConfig::default()
+                },
+                ..OnlineConfig::default()
+            };
+            let mut ad = OnlineAdapter::new(&w, [1.0; 6], cfg).unwrap();
+            let mut rng = ChaCha8Rng::seed_from_u64(11);
+            let mut alarms = Vec::new();
+            for s in 0..7_000 {
+                let t = s as f64 * 0.01;
+                let members: Vec<f32> = (0..m * 6)
+                    .map(|j| (3.0 * (t * (0.7 + 0.13 * j as f64)).sin()) as f32)
+                    .collect();
+                let reference: Wrench = std::array::from_fn(|c| {
+                    let fit: f64 = (0..m).map(|i| w[i][c] * members[i * 6 + c] as f64).sum();
+                    let misfit = 0.1 * (t * 2.9 + c as f64).sin() * fit;
+                    let cut = if t >= 60.0 && c == 2 { -0.4 } else { 0.0 };
+                    fit + misfit + cut + 0.02 * normal(&mut rng)
+                });
+                let step = ad.push(t, &members, Some(&reference)).unwrap();
+                if let Some(a) = step.alarm {
+                    alarms.push(a);
+                }
+            }
+            alarms
+        };
+        let with_step = run(DetectorConfig::default().step_threshold);
+        let steps: Vec<_> = with_step.iter().filter(|a| a.test == "step").collect();
+        assert_eq!(steps.len(), 1, "{with_step:#?}");
+        assert!(
+            steps[0].t_s >= 60.0 && steps[0].t_s <= 60.05,
+            "step alarm at {:?}",
+            steps[0]
+        );
+        assert!(steps[0].components.contains(&"fz".to_string()));
+        let without = run(0.0);
+        assert!(
+            without.iter().all(|a| !(60.0..=60.5).contains(&a.t_s)),
+            "the variance test alone should not be this fast: {without:?}"
+        );
     }
 
     #[test]

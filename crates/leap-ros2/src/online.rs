@@ -28,6 +28,8 @@ pub struct OnlineNodeConfig {
     pub forgetting: f64,
     /// CUSUM alarm level of the damage detector.
     pub threshold: f64,
+    /// Alarm level of the step test (0 = off; see `leap_method::step_test`).
+    pub step_threshold: f64,
     /// Samples that only estimate the residual level before detection starts.
     pub warmup_samples: usize,
     /// Samples without detection after an alarm.
@@ -45,6 +47,7 @@ impl Default for OnlineNodeConfig {
             event_topic: "leap/damage_event".into(),
             forgetting: d.forgetting,
             threshold: d.detector.threshold,
+            step_threshold: d.detector.step_threshold,
             warmup_samples: d.detector.warmup_samples,
             holdoff_samples: d.detector.holdoff_samples,
             swap_every_s: 1.0,
@@ -60,6 +63,7 @@ impl OnlineNodeConfig {
             forgetting: self.forgetting,
             detector: DetectorConfig {
                 threshold: self.threshold,
+                step_threshold: self.step_threshold,
                 warmup_samples: self.warmup_samples,
                 holdoff_samples: self.holdoff_samples,
                 ..DetectorConfig::default()
@@ -219,6 +223,8 @@ pub fn event_json(actuator: &str, e: &DetectedEvent) -> String {
         "components": e.components,
         "variance_ratio": e.variance_ratio,
         "statistic": e.statistic,
+        "test": e.test,
+        "step_statistic": e.step_statistic,
     })
     .to_string()
 }

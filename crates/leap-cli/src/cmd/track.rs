@@ -44,9 +44,13 @@ pub struct TrackArgs {
     /// Forgetting factor per sample (memory 1 / (1 - lambda) samples).
     #[arg(long, default_value_t = OnlineConfig::default().forgetting)]
     pub forgetting: f64,
-    /// CUSUM alarm level of the damage detector.
+    /// CUSUM alarm level of the damage detector (residual variance rise).
     #[arg(long, default_value_t = OnlineConfig::default().detector.threshold)]
     pub threshold: f64,
+    /// Alarm level of the step test (a jump of the wrench that the prediction does not
+    /// make; chi-square with one degree of freedom under noise); 0 turns it off.
+    #[arg(long, default_value_t = OnlineConfig::default().detector.step_threshold)]
+    pub step_threshold: f64,
     /// Seconds between rows of weights.csv.
     #[arg(long, default_value_t = 1.0)]
     pub weights_every_s: f64,
@@ -257,11 +261,13 @@ pub fn run(args: TrackArgs) -> Result<()> {
         forgetting: args.forgetting,
         detector: leap_method::DetectorConfig {
             threshold: args.threshold,
+            step_threshold: args.step_threshold,
             ..OnlineConfig::default().detector
         },
         ..OnlineConfig::default()
     };
-    cfg.validate().context("--forgetting / --threshold")?;
+    cfg.validate()
+        .context("--forgetting / --threshold / --step-threshold")?;
     let segs = leap_data::read_dataset(&args.data)
         .with_context(|| format!("reading {}", args.data.display()))?;
     if segs.is_empty() {
@@ -632,10 +638,19 @@ fn write_events_csv(path: &Path, events: &[DetectedEvent]) -> Result<()> {
             "ratio_tx",
             "ratio_ty",
             "ratio_tz",
+            "test",
+            "step_fx",
+            "step_fy",
+            "step_fz",
+            "step_tx",
+            "step_ty",
+            "step_tz",
         ])?;
         for e in events {
             let mut rec = vec![format!("{}", e.t_s), e.components.join(" ")];
             rec.extend(e.variance_ratio.iter().map(|v| format!("{v:.4}")));
+            rec.push(e.test.clone());
+            rec.extend(e.step_statistic.iter().map(|v| format!("{v:.2}")));
             w.write_record(&rec)?;
         }
         Ok(())
