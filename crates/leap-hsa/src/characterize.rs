@@ -648,6 +648,26 @@ impl Characterization {
                 let row: Vec<String> = v.iter().map(|x| format!("{:>6.1}%", 100.0 * x)).collect();
                 let _ = writeln!(s, "  {:<17} {}", name, row.join(" "));
             }
+            for case in &c.cases {
+                let _ = write!(
+                    s,
+                    "  {}: {} of {} poses compressed past the buckling shortening ({:.2} mm); ",
+                    case.case,
+                    case.poses_past_buckling,
+                    case.poses,
+                    1e3 * case.critical_shortening_m
+                );
+                match &case.relative_rms_error_before_buckling {
+                    Some(v) => {
+                        let row: Vec<String> =
+                            v.iter().map(|x| format!("{:.1}%", 100.0 * x)).collect();
+                        let _ = writeln!(s, "the others: {}", row.join(" "));
+                    }
+                    None => {
+                        let _ = writeln!(s, "no others");
+                    }
+                }
+            }
             for case in c.cases.iter().filter(|c| !c.failed_poses.is_empty()) {
                 let _ = writeln!(
                     s,

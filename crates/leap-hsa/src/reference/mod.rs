@@ -68,7 +68,11 @@ impl ReferenceSolver {
         let structure = Structure::of_lattice(&lat, opts);
         let state = structure.rest_state();
         Ok(ReferenceSolver {
-            label: spec.damage.to_string(),
+            label: if spec.damage.is_empty() {
+                "intact".to_string()
+            } else {
+                spec.damage.to_string()
+            },
             structure,
             state,
             options: NewtonOptions::default(),
@@ -190,6 +194,18 @@ pub struct CheckResult {
     pub relative_rms_error: [f64; 6],
     /// rms of the reference wrench per component [N, N m].
     pub reference_rms: [f64; 6],
+    /// Poses compressed past the reference's buckling shortening (at rest,
+    /// twist 0): the shortening from the production model's rest length at
+    /// the pose's twist is larger than `critical_shortening_m`. There the
+    /// production model's compression cap stands in for buckling.
+    pub poses_past_buckling: usize,
+    pub critical_shortening_m: f64,
+    /// The relative error over the other poses alone (`None` if all buckle):
+    /// how far the production model's linear law is from the reference
+    /// where no buckling is involved.
+    pub relative_rms_error_before_buckling: Option<[f64; 6]>,
+    /// Times the reference left an unstable equilibrium for a stable branch.
+    pub branch_switches: usize,
     pub production_rms: [f64; 6],
     /// Newton iterations and step cuts of the reference over all poses.
     pub newton_iterations: usize,

@@ -10,6 +10,16 @@
 //! undone and halved; below [`MIN_STEP`] of the path it is an error, never a
 //! wrench. Steps that converge quickly grow again, so a warm start along a
 //! trajectory usually takes one step per pose.
+//!
+//! Newton finds any equilibrium, stable or not. A lattice as symmetric as an
+//! intact HSA stays on its straight (fundamental) path when compressed past
+//! its buckling load unless something breaks the symmetry, and answers with
+//! a compressive force several times the buckling load, which no real HSA
+//! carries. So every converged step is checked for stability (the free
+//! tangent's negative pivots, with the top prescribed) and an unstable one is
+//! moved to a stable branch: nudged along its weakest mode, both ways, with
+//! growing amplitude, and re-solved ([`stabilise`]). An equilibrium that
+//! cannot be made stable is an error, never a wrench.
 
 use nalgebra::{Isometry3, Matrix6, Translation3, UnitQuaternion, Vector3, Vector6};
 
@@ -25,6 +35,12 @@ pub const MAX_SPIN_RAD: f64 = 0.5;
 pub const DIVERGENCE_FACTOR: f64 = 1e3;
 /// Smallest step, as a fraction of the path to the target.
 pub const MIN_STEP: f64 = 1.0 / 8192.0;
+/// Nudges along the weakest mode tried when leaving an unstable equilibrium:
+/// the mode scaled so that its largest node translation is this fraction of
+/// the structure's height (or its largest node rotation this many radians).
+pub const NUDGE_AMPLITUDES: [f64; 5] = [0.002, 0.006, 0.02, 0.06, 0.15];
+/// Rounds of nudging (each removes at least one unstable mode).
+pub const MAX_STABILISE_ROUNDS: usize = 6;
 
 /// Tolerances and limits of the solve.
 #[derive(Clone, Copy, Debug)]
@@ -54,8 +70,11 @@ pub struct SolveStats {
     pub steps: usize,
     pub cuts: usize,
     pub iterations: usize,
-    /// Negative pivots of the last tangent (0: a stable equilibrium).
+    /// Negative pivots of the tangent at the final equilibrium (0: stable;
+    /// a solve that ends unstable is an error, so this is 0 after `Ok`).
     pub negative_pivots: usize,
+    /// Times an unstable equilibrium was left for a stable branch.
+    pub branch_switches: usize,
 }
 
 /// Why a solve failed.
@@ -295,7 +314,10 @@ pub fn solve_to(
         let saved = s.clone();
         st.set_top(s, &interpolate(&start, target, t));
         s.load_factor = load_start + (load_target - load_start) * t;
-        match newton(st, s, opts, &mut stats) {
+        match newton(st, s, opts, &mut stats).and_then(|it| {
+            stabilise(st, s, opts, &mut stats)?;
+            Ok(it)
+        }) {
             Ok(it) => {
                 stats.steps += 1;
                 done = t;
@@ -318,4 +340,115 @@ pub fn solve_to(
         }
     }
     Ok(stats)
+}
+
+/// Negative pivots of the free tangent at `s` (top prescribed).
+pub fn negative_pivots(st: &Structure, s: &State) -> Result<usize, String> {
+    let mut k = assemble(st, s, true, false).tangent.expect("asked for");
+    k.factor()
+        .map_err(|z| format!("singular tangent (pivot {} = {:e})", z.row, z.value))
+}
+
+/// The free tangent's eigenvector of least eigenvalue, scaled so that its
+/// largest node translation is the structure's height or its largest node
+/// rotation 1 rad, whichever comes first.
+fn weakest_mode(st: &Structure, s: &State) -> Vec<f64> {
+    let n = st.n_free;
+    let k = assemble(st, s, true, false).tangent.expect("asked for");
+    let dense = nalgebra::DMatrix::from_fn(n, n, |i, j| k.get(i, j));
+    let eig = dense.symmetric_eigen();
+    let (imin, _) =
+        eig.eigenvalues
+            .iter()
+            .enumerate()
+            .fold(
+                (0, f64::INFINITY),
+                |(bi, bv), (i, &v)| {
+                    if v < bv {
+                        (i, v)
+                    } else {
+                        (bi, bv)
+                    }
+                },
+            );
+    let phi = eig.eigenvectors.column(imin);
+    let height = st.top_master.z.abs().max(1e-9);
+    let mut scale: f64 = 0.0;
+    for r in (0..n).step_by(6) {
+        let t = Vector3::new(phi[r], phi[r + 1], phi[r + 2]).norm() / height;
+        let w = Vector3::new(phi[r + 3], phi[r + 4], phi[r + 5]).norm();
+        scale = scale.max(t).max(w);
+    }
+    let scale = scale.max(1e-300);
+    phi.iter().map(|v| v / scale).collect()
+}
+
+/// Move the free nodes of `s` by `a` times `mode`.
+fn nudge(st: &Structure, s: &mut State, mode: &[f64], a: f64) {
+    let height = st.top_master.z.abs();
+    for (i, kind) in st.kind.iter().enumerate() {
+        if let NodeKind::Free(r) = *kind {
+            s.x[i] += a * height * Vector3::new(mode[r], mode[r + 1], mode[r + 2]);
+            s.r[i] = exp_spin(&(a * Vector3::new(mode[r + 3], mode[r + 4], mode[r + 5]))) * s.r[i];
+        }
+    }
+}
+
+/// From a converged equilibrium `s` to a stable one at the same boundary: while
+/// the free tangent has negative pivots, nudge along the weakest mode (both
+/// signs, growing amplitude) and re-solve, keeping the first equilibrium with
+/// fewer negative pivots. Fails when a round finds none.
+pub fn stabilise(
+    st: &Structure,
+    s: &mut State,
+    opts: &NewtonOptions,
+    stats: &mut SolveStats,
+) -> Result<(), (f64, String)> {
+    let mut neg = negative_pivots(st, s).map_err(|e| (0.0, e))?;
+    stats.negative_pivots = neg;
+    let mut rounds = 0;
+    while neg > 0 {
+        if rounds == MAX_STABILISE_ROUNDS {
+            return Err((
+                0.0,
+                format!("an unstable equilibrium ({neg} negative pivots) after {rounds} rounds of nudging along its weakest mode"),
+            ));
+        }
+        rounds += 1;
+        let mode = weakest_mode(st, s);
+        let mut found = None;
+        'search: for a in NUDGE_AMPLITUDES {
+            for sign in [1.0, -1.0] {
+                let mut trial = s.clone();
+                nudge(st, &mut trial, &mode, sign * a);
+                let mut trial_stats = SolveStats::default();
+                if newton(st, &mut trial, opts, &mut trial_stats).is_err() {
+                    continue;
+                }
+                stats.iterations += trial_stats.iterations;
+                match negative_pivots(st, &trial) {
+                    Ok(n) if n < neg => {
+                        found = Some((trial, n));
+                        break 'search;
+                    }
+                    _ => {}
+                }
+            }
+        }
+        match found {
+            Some((trial, n)) => {
+                *s = trial;
+                neg = n;
+                stats.branch_switches += 1;
+            }
+            None => {
+                return Err((
+                    0.0,
+                    format!("an unstable equilibrium ({neg} negative pivots): no nudge along its weakest mode reached a stabler one"),
+                ))
+            }
+        }
+    }
+    stats.negative_pivots = 0;
+    Ok(())
 }

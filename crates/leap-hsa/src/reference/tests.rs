@@ -273,3 +273,82 @@ fn a_solve_that_cannot_converge_is_an_error_and_keeps_the_last_equilibrium() {
         Err(HsaError::NonFinite { .. })
     ));
 }
+
+#[test]
+fn a_perfect_column_compressed_past_its_euler_load_leaves_the_straight_path() {
+    // Newton alone would follow the straight, unstable path of a perfect
+    // column (force growing with the shortening, negative pivots); the
+    // branch switch must find the buckled one, whose force stays at the
+    // Euler load (a clamped elastica rises by well under 1% this far past it).
+    let sec = Section {
+        depth: 1.0e-3,
+        width: 1.5e-3,
+        modulus: 3.0e7,
+    };
+    let length = 0.04;
+    let st = column(8, length, &sec, true);
+    let b = buckling_of_structure(&st).unwrap();
+    let mut s = st.rest_state();
+    let opts = NewtonOptions {
+        first_step: 0.25,
+        ..NewtonOptions::default()
+    };
+    for f in [0.5, 0.9, 1.1, 1.5, 2.0, 3.0] {
+        let top = Isometry3::translation(0.0, 0.0, length - f * b.critical_shortening_m);
+        let stats = newton::solve_to(&st, &mut s, &top, 1.0, &opts).unwrap();
+        assert_eq!(newton::negative_pivots(&st, &s), Ok(0), "f = {f}");
+        assert_eq!(stats.negative_pivots, 0);
+        let fz = -newton::assemble(&st, &s, false, false).base_wrench[2];
+        let expected = f.min(1.0) * b.critical_load_n;
+        assert!(
+            (fz - expected).abs() < 0.01 * b.critical_load_n,
+            "shortening {f} x critical: axial force {fz} N, expected {expected} N"
+        );
+        let lateral = s.x[4].xy().norm();
+        if f > 1.0 {
+            assert!(
+                lateral > 1e-2 * length * (f - 1.0).sqrt(),
+                "f = {f}: mid-height moved {lateral} m"
+            );
+        } else {
+            assert!(
+                lateral < 1e-9,
+                "f = {f}: mid-height moved {lateral} m before buckling"
+            );
+        }
+    }
+}
+
+#[test]
+fn an_intact_hsa_compressed_past_its_buckling_load_carries_about_that_load() {
+    // The ideal specimen is symmetric, so only the branch switch takes it
+    // off its straight path; then its axial force must sit near the
+    // eigenproblem's buckling load, not grow with the shortening.
+    let spec = HsaSpec::intact(Specimen::Ideal);
+    let mut r = ReferenceSolver::new(&spec).unwrap();
+    let p_cr = r.buckling().unwrap().critical_load_n;
+    let rest = r.rest_pose();
+    for dz in [0.25e-3, 1e-3, 2e-3, 4e-3] {
+        let pose = Isometry3::from_parts(
+            Translation3::from(rest.translation.vector - Vector3::new(0.0, 0.0, dz)),
+            rest.rotation,
+        );
+        let fz = -r.solve(&pose, 0.0).unwrap()[2];
+        assert_eq!(
+            newton::negative_pivots(&r.structure, &r.state),
+            Ok(0),
+            "dz {dz}: unstable"
+        );
+        if dz < 0.5e-3 {
+            assert!(
+                fz < 0.9 * p_cr,
+                "dz {dz}: {fz} N before buckling (P_cr {p_cr} N)"
+            );
+        } else {
+            assert!(
+                fz > 0.85 * p_cr && fz < 1.05 * p_cr,
+                "dz {dz}: axial force {fz} N against a buckling load of {p_cr} N"
+            );
+        }
+    }
+}
