@@ -70,7 +70,7 @@ pub fn recorded_poses(
 
 /// Check the production model of `spec` against its reference.
 pub fn check(case: &str, spec: &HsaSpec, cfg: &CheckConfig) -> Result<CheckResult, SimError> {
-    let what = || format!("reference check of \"{}\"", spec.damage);
+    let what = || format!("reference check of the {case} HSA (\"{}\")", spec.damage);
     let model = HsaModel::build(spec).map_err(|source| SimError::Model {
         what: what(),
         source,
