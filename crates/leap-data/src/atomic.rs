@@ -21,14 +21,45 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), DataError> {
     persist(tmp, path)
 }
 
-/// A temporary file in the directory that will hold `path`; deleted on drop.
+/// Name prefix of the temporaries; the writer's PID follows it.
+pub const TEMP_PREFIX: &str = ".leap-tmp-";
+
+/// A temporary file in the directory that will hold `path`; deleted on drop
+/// (but not when the process is killed: see [`remove_stale_temporaries`]).
 pub(crate) fn temp_beside(path: &Path) -> Result<NamedTempFile, DataError> {
     let dir = parent_dir(path);
     std::fs::create_dir_all(&dir).map_err(|e| DataError::io(&dir, e))?;
+    remove_stale_temporaries(&dir);
     tempfile::Builder::new()
-        .prefix(".leap-tmp-")
+        .prefix(&format!("{TEMP_PREFIX}{}-", std::process::id()))
         .tempfile_in(&dir)
         .map_err(|e| DataError::io(&dir, e))
+}
+
+/// Removes the temporaries that a writer killed in the middle of a write left
+/// in `dir` (`.leap-tmp-PID-*` of a PID that no longer runs), so a recorder
+/// killed again and again does not fill its output folder with them. Only on
+/// Linux, where `/proc/PID` tells whether the writer still runs; a live
+/// writer's files are left alone, and any error leaves the file where it is.
+pub fn remove_stale_temporaries(dir: &Path) {
+    if !cfg!(target_os = "linux") {
+        return;
+    }
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return;
+    };
+    for entry in entries.flatten() {
+        let file = entry.file_name();
+        let Some(rest) = file.to_str().and_then(|f| f.strip_prefix(TEMP_PREFIX)) else {
+            continue;
+        };
+        let Some(pid) = rest.split('-').next().and_then(|p| p.parse::<u32>().ok()) else {
+            continue;
+        };
+        if pid != std::process::id() && !Path::new(&format!("/proc/{pid}")).exists() {
+            let _ = std::fs::remove_file(entry.path());
+        }
+    }
 }
 
 /// Flush to disk and rename over `path`.

@@ -223,6 +223,51 @@ fn write_atomic_writes_and_replaces() {
     assert_eq!(std::fs::read_dir(p.parent().unwrap()).unwrap().count(), 1);
 }
 
+/// A writer killed inside a write leaves its temporary behind (nothing runs
+/// its destructor); the next write in that folder removes it, and leaves
+/// alone the temporaries of a writer that still runs.
+#[cfg(target_os = "linux")]
+#[test]
+fn a_killed_writers_temporaries_are_removed_by_the_next_write() {
+    use leap_data::atomic::TEMP_PREFIX;
+    let dir = tempfile::tempdir().unwrap();
+    let mut dead = std::process::Command::new("true").spawn().unwrap();
+    let dead_pid = dead.id();
+    dead.wait().unwrap();
+    let mut live = std::process::Command::new("sleep")
+        .arg("30")
+        .spawn()
+        .unwrap();
+    let stale = dir.path().join(format!("{TEMP_PREFIX}{dead_pid}-a1b2c3"));
+    let running = dir
+        .path()
+        .join(format!("{TEMP_PREFIX}{}-d4e5f6", live.id()));
+    let foreign = dir.path().join(".leap-tmp-notapid-x");
+    for f in [&stale, &running, &foreign] {
+        std::fs::write(f, b"half a file").unwrap();
+    }
+    write_atomic(&dir.path().join("report.json"), b"{}").unwrap();
+    let left: Vec<_> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name().into_string().unwrap())
+        .collect();
+    live.kill().unwrap();
+    live.wait().unwrap();
+    assert!(
+        !stale.exists(),
+        "a dead writer's temporary is still there: {left:?}"
+    );
+    assert!(
+        running.exists(),
+        "a live writer's temporary was removed: {left:?}"
+    );
+    assert!(
+        foreign.exists(),
+        "a file that only looks like one was removed: {left:?}"
+    );
+    assert_eq!(left.len(), 3, "{left:?}");
+}
+
 #[test]
 fn memory_sink_matches_file_reading() {
     let mut m = MemorySink::new();
