@@ -173,10 +173,10 @@ pub struct CharacterizeArgs {
     /// Seconds of recorded trajectory over which the production model is checked
     /// against the nonlinear reference (per HSA: intact, cut, burned, repaired);
     /// 0 skips the check.
-    #[arg(long, default_value_t = 5.0)]
+    #[arg(long, default_value_t = 20.0)]
     pub reference_seconds: f64,
     /// Poses per second taken along that trajectory.
-    #[arg(long, default_value_t = 10.0)]
+    #[arg(long, default_value_t = 2.5)]
     pub reference_pose_hz: f64,
 }
 

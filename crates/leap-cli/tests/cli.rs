@@ -603,6 +603,8 @@ fn characterize_writes_json_and_plot_and_campaign_writes_a_manifest() {
             "characterize",
             "--specimens",
             "2",
+            "--reference-seconds",
+            "2",
             "--json",
             "out/char.json",
         ],
@@ -615,6 +617,18 @@ fn characterize_writes_json_and_plot_and_campaign_writes_a_manifest() {
         assert!(mean > 0.0, "{k}");
     }
     assert!(!c["kz_vs_twist"].as_array().unwrap().is_empty());
+    for k in ["intact", "one_vertical_cut", "burned", "repaired"] {
+        let row = c["reference_error"][k].as_array().unwrap();
+        assert_eq!(row.len(), 6, "{k}");
+        assert!(
+            row.iter().all(|v| v.as_f64().unwrap() >= 0.0),
+            "{k}: {row:?}"
+        );
+    }
+    let cases = c["reference_check"]["cases"].as_array().unwrap();
+    assert_eq!(cases.len(), 4);
+    assert_eq!(cases[0]["poses"].as_u64().unwrap(), 6, "2 s at 2.5 Hz");
+    assert!(cases[0]["restarts_from_rest"].is_u64());
     assert_eq!(
         &std::fs::read(p.join("out/char.png")).unwrap()[1..4],
         b"PNG"
@@ -803,7 +817,7 @@ fn a_closed_stdout_pipe_ends_quietly() {
     use std::os::unix::process::ExitStatusExt;
     use std::process::{Command, Stdio};
     let mut child = Command::new(env!("CARGO_BIN_EXE_leap"))
-        .args(["sim", "characterize"])
+        .args(["sim", "characterize", "--reference-seconds", "1"])
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()

@@ -651,8 +651,9 @@ impl Characterization {
             for case in &c.cases {
                 let _ = write!(
                     s,
-                    "  {}: {} of {} poses compressed past the buckling shortening ({:.2} mm); ",
+                    "  {}: {} restart(s) from rest, {} of {} poses compressed past the buckling shortening ({:.2} mm); ",
                     case.case,
+                    case.restarts_from_rest,
                     case.poses_past_buckling,
                     case.poses,
                     1e3 * case.critical_shortening_m

@@ -9,6 +9,13 @@
 //! model's fully relaxed wrench (`wrench_quasi_static_near`, the twist branch
 //! the recorder knows) is compared with the reference's. The error of a
 //! component is `rms(production - reference) / rms(reference)` over the poses.
+//!
+//! Where the reference cannot follow the trajectory from its last equilibrium
+//! (deep post-buckling with twist, where displacement stepping meets a fold of
+//! the buckled branch), it is solved again from the rest state straight to
+//! that pose, and the trajectory goes on from there (`restarts_from_rest`).
+//! Such a pose may then sit on another stable branch than the hand's history
+//! would have left it on; the count says how often that happened.
 
 use std::time::Instant;
 
@@ -20,6 +27,7 @@ use nalgebra::Vector6;
 use crate::error::SimError;
 use crate::motion::physics_servo;
 use crate::record::{hand_lattice_twist, hand_pose, settle_in_hand, trajectory_for, RecordSpec};
+use crate::Progress;
 
 /// Which poses are checked.
 #[derive(Clone, Copy, Debug)]
@@ -33,10 +41,13 @@ pub struct CheckConfig {
 }
 
 impl Default for CheckConfig {
+    /// 20 s of the default motion mix (compression, bending, twist and their
+    /// mixes all come up in it; its first 5 s are mostly compression) at 2.5
+    /// poses a second: about 50 poses per HSA.
     fn default() -> Self {
         CheckConfig {
             seconds: 20.0,
-            pose_hz: 10.0,
+            pose_hz: 2.5,
             seed: 1,
         }
     }
@@ -69,7 +80,12 @@ pub fn recorded_poses(
 }
 
 /// Check the production model of `spec` against its reference.
-pub fn check(case: &str, spec: &HsaSpec, cfg: &CheckConfig) -> Result<CheckResult, SimError> {
+pub fn check(
+    case: &str,
+    spec: &HsaSpec,
+    cfg: &CheckConfig,
+    progress: &dyn Progress,
+) -> Result<CheckResult, SimError> {
     let what = || format!("reference check of the {case} HSA (\"{}\")", spec.damage);
     let model = HsaModel::build(spec).map_err(|source| SimError::Model {
         what: what(),
@@ -90,12 +106,28 @@ pub fn check(case: &str, spec: &HsaSpec, cfg: &CheckConfig) -> Result<CheckResul
     let started = Instant::now();
     let (mut se, mut sr, mut sp) = ([0.0; 6], [0.0; 6], [0.0; 6]);
     let (mut se_pre, mut sr_pre, mut n_pre) = ([0.0; 6], [0.0; 6], 0usize);
-    let (mut iterations, mut cuts, mut switches) = (0, 0, 0);
+    let (mut iterations, mut cuts, mut switches, mut restarts) = (0, 0, 0, 0);
     let mut failed_poses = Vec::new();
     let mut compared = 0usize;
     for (i, (pose, servo, twist)) in poses.iter().enumerate() {
+        progress.inc(1);
         let wp = model.wrench_quasi_static_near(pose, *servo, *twist);
-        let wr: Vector6<f64> = match solver.solve(pose, *servo) {
+        let solved = match solver.solve(pose, *servo) {
+            Err(e) => {
+                let mut fresh = solver.clone();
+                fresh.reset();
+                match fresh.solve(pose, *servo) {
+                    Ok(w) => {
+                        solver = fresh;
+                        restarts += 1;
+                        Ok(w)
+                    }
+                    Err(_) => Err(e),
+                }
+            }
+            ok => ok,
+        };
+        let wr: Vector6<f64> = match solved {
             Ok(w) => w,
             Err(source) => {
                 failed_poses.push(format!(
@@ -160,6 +192,7 @@ pub fn check(case: &str, spec: &HsaSpec, cfg: &CheckConfig) -> Result<CheckResul
         critical_shortening_m,
         relative_rms_error_before_buckling: (n_pre > 0).then_some(rel_pre),
         branch_switches: switches,
+        restarts_from_rest: restarts,
         newton_iterations: iterations,
         step_cuts: cuts,
         reference_seconds: started.elapsed().as_secs_f64(),
@@ -171,11 +204,20 @@ pub fn check(case: &str, spec: &HsaSpec, cfg: &CheckConfig) -> Result<CheckResul
 pub fn check_all(
     seed: u64,
     cfg: &CheckConfig,
+    progress: &dyn Progress,
 ) -> Result<(ReferenceError, ReferenceCheck), SimError> {
     let mut cases = Vec::new();
+    let per_case = (cfg.seconds * cfg.pose_hz).floor() as u64 + 1;
+    progress.start("reference check (poses)", 4 * per_case);
     for (name, spec) in reference_cases(seed) {
-        cases.push(check(name, &spec, cfg)?);
+        progress.message(name);
+        let r = check(name, &spec, cfg, progress);
+        if r.is_err() {
+            progress.finish();
+        }
+        cases.push(r?);
     }
+    progress.finish();
     let e = |i: usize| cases[i].relative_rms_error;
     let table = ReferenceError {
         intact: e(0),
@@ -213,7 +255,7 @@ mod tests {
             seed: 1,
         };
         let (name, spec) = &reference_cases(1)[0];
-        let r = check(name, spec, &cfg).unwrap();
+        let r = check(name, spec, &cfg, &crate::NoProgress).unwrap();
         assert_eq!(r.poses, 11);
         assert!(r.relative_rms_error.iter().all(|e| e.is_finite()), "{r:?}");
         assert!(r.reference_rms.iter().all(|v| *v > 0.0), "{r:?}");
@@ -234,7 +276,7 @@ mod tests {
     #[test]
     #[ignore = "slow: four HSAs over 20 s of recorded poses (about a minute in release)"]
     fn the_four_reference_cases_solve_along_a_recording() {
-        let (table, check) = check_all(1, &CheckConfig::default()).unwrap();
+        let (table, check) = check_all(1, &CheckConfig::default(), &crate::NoProgress).unwrap();
         assert_eq!(check.cases.len(), 4);
         for v in [
             table.intact,

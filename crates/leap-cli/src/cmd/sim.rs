@@ -80,7 +80,8 @@ pub fn characterize(args: CharacterizeArgs) -> Result<()> {
             pose_hz: args.reference_pose_hz,
             seed: args.seed,
         };
-        let (table, check) = leap_sim::reference_check::check_all(args.seed, &cfg)
+        let progress = CliProgress::new();
+        let (table, check) = leap_sim::reference_check::check_all(args.seed, &cfg, &progress)
             .context("checking the production model against the nonlinear reference")?;
         c.reference_error = Some(table);
         c.reference_check = Some(check);

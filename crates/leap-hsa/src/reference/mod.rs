@@ -206,6 +206,9 @@ pub struct CheckResult {
     pub relative_rms_error_before_buckling: Option<[f64; 6]>,
     /// Times the reference left an unstable equilibrium for a stable branch.
     pub branch_switches: usize,
+    /// Poses the reference could not reach from its last equilibrium and was
+    /// solved for again from the rest state (the trajectory goes on from there).
+    pub restarts_from_rest: usize,
     pub production_rms: [f64; 6],
     /// Newton iterations and step cuts of the reference over all poses.
     pub newton_iterations: usize,
