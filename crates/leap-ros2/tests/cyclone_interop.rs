@@ -303,6 +303,12 @@ reference_clock_offset_s = {ref_off}
         );
         let shift = (POSE_OFFSET_S * 1e9).round() as i64;
         let sent: Vec<i64> = sent.iter().map(|v| v.as_i64().unwrap()).collect();
+        // The servo angle reaches the node on another topic than the pose. Under load
+        // DDS may deliver a pose before the JointState that was written a sample
+        // earlier; the node then uses the newest angle it has (an older sample's), as
+        // documented. Such a wrench must still be leap-method's prediction for that
+        // pose and one of the last few angles, and it must stay rare.
+        let mut stale = 0usize;
         for (k, v) in got {
             let stamp: i64 = k.parse().unwrap();
             assert!(
@@ -314,9 +320,27 @@ reference_clock_offset_s = {ref_off}
             let w: Vec<f64> = v[1..].iter().map(|x| x.as_f64().unwrap()).collect();
             let i = index_of(stamp, poses.len());
             let expect = pred.predict(&poses[i], Some(servo_of(i))).unwrap();
+            if close(&w, &expect) {
+                continue;
+            }
+            let older = (i.saturating_sub(3)..i)
+                .any(|j| close(&w, &pred.predict(&poses[i], Some(servo_of(j))).unwrap()));
             assert!(
-                close(&w, &expect),
-                "{phase}, sample {i}: Cyclone received {w:?}, leap-method predicts {expect:?}"
+                older,
+                "{phase}, sample {i}: Cyclone received {w:?}, leap-method predicts {expect:?} \
+                 (nor with any of the 3 angles before)"
+            );
+            stale += 1;
+        }
+        assert!(
+            stale * 20 <= got.len(),
+            "{phase}: {stale} of {} wrenches used an older servo angle",
+            got.len()
+        );
+        if stale > 0 {
+            eprintln!(
+                "{phase}: {stale} of {} wrenches used an older servo angle (late JointState)",
+                got.len()
             );
         }
         got.len()
