@@ -147,7 +147,7 @@ pub struct Characterization {
     pub rest_length_vs_twist: Vec<LengthAtTwist>,
     pub fitted: Fitted,
     pub paper: PaperReference,
-    /// Buckling from the reference's eigenproblem beside the production formula.
+    /// Buckling from the eigenproblem (reference and production) beside the Euler formula used before.
     pub buckling: Vec<BucklingRow>,
     /// Production model against the nonlinear reference (filled by the caller
     /// that has the recordings' motions: `leap sim characterize`).
@@ -272,16 +272,20 @@ pub fn reference_cases(seed: u64) -> [(&'static str, HsaSpec); 4] {
     ]
 }
 
-/// The buckling load of the reference's eigenproblem beside the production
-/// model's formula, for one HSA.
+/// The buckling load of the eigenproblem (reference and production model)
+/// beside the Euler formula the production model used before, for one HSA.
 #[derive(Clone, Debug, Serialize)]
 pub struct BucklingRow {
     pub case: String,
     pub damage: String,
     /// Weakest mode of `(K0 + lambda K_sigma) phi = 0`, top clamped [N].
     pub reference_n: f64,
-    /// The production model's `4 pi^2 EI / L^2` from the condensed stiffness [N].
-    pub production_formula_n: f64,
+    /// The production model's buckling load at twist 0 [N]: the same
+    /// eigenproblem at its grid point, so equal to `reference_n`.
+    pub production_n: f64,
+    /// The Euler formula `4 pi^2 EI / L^2` from the condensed stiffness that
+    /// the production model used before [N].
+    pub euler_formula_n: f64,
     /// Height of the mode's largest translation (0 base, 1 top).
     pub mode_peak_height: f64,
 }
@@ -317,7 +321,15 @@ pub fn buckling_table(seed: u64) -> Result<Vec<BucklingRow>, crate::HsaError> {
                 case: name.to_string(),
                 damage: spec.damage.to_string(),
                 reference_n: b.critical_load_n,
-                production_formula_n: m.critical_load_n(0.0),
+                production_n: m.critical_load_n(0.0),
+                euler_formula_n: {
+                    let g = m
+                        .grid()
+                        .iter()
+                        .find(|g| g.twist_rad.abs() < 1e-9)
+                        .expect("the grid has twist 0");
+                    crate::model::euler_formula_load_n(&g.k, g.geometric_length_m)
+                },
                 mode_peak_height: b.mode_peak_height,
             })
         })
@@ -617,17 +629,18 @@ impl Characterization {
         if !self.buckling.is_empty() {
             let _ = writeln!(
                 s,
-                "\nbuckling under axial compression, top clamped (reference eigenproblem vs production formula)"
+                "\nbuckling under axial compression, top clamped (eigenproblem, used by reference and production; the Euler formula used before)"
             );
             for b in &self.buckling {
                 let _ = writeln!(
                     s,
-                    "  {:<17} {:<8} reference {:>6.2} N  formula {:>6.2} N  ({:+.0}%), mode peaks at {:.0}% of the height",
+                    "  {:<17} {:<8} reference {:>6.2} N  production {:>6.2} N  Euler formula {:>6.2} N ({:+.0}%), mode peaks at {:.0}% of the height",
                     b.case,
                     b.damage,
                     b.reference_n,
-                    b.production_formula_n,
-                    100.0 * (b.production_formula_n / b.reference_n - 1.0),
+                    b.production_n,
+                    b.euler_formula_n,
+                    100.0 * (b.euler_formula_n / b.reference_n - 1.0),
                     100.0 * b.mode_peak_height
                 );
             }

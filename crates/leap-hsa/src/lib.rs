@@ -18,6 +18,7 @@
 pub mod catalogue;
 pub mod damage;
 
+pub mod beam_column;
 pub mod calibration;
 pub mod characterize;
 pub mod frame;

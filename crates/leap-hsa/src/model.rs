@@ -33,13 +33,30 @@
 //!
 //! # Beyond linear
 //! * Compression softening and buckling: the compressive axial load saturates
-//!   smoothly (beyond 60% of it) at the global Euler load of the lattice
-//!   column, `P_cr = 4 pi^2 EI / L^2` (both ends clamped: the top's whole pose
-//!   is prescribed, so the sway mode cannot occur), with
-//!   `EI = L (K_tilt - K_tilt,lat^2 / K_lat)` from the condensed stiffness
-//!   (about 2 N at zero twist, rising with twist as the struts straighten); the
-//!   bending block softens by `1 - 0.9 P/P_cr` (P-delta), stiffening mildly in
-//!   tension (`1 + 0.3 T/P_cr`, at most 1.5x): phenomenological, symmetric.
+//!   smoothly (beyond 60% of it) at the buckling load `P_cr` of the lattice
+//!   itself: the weakest mode of the geometric-stiffness eigenproblem of the
+//!   rebuilt lattice, both caps clamped (the top's whole pose is prescribed),
+//!   from [`crate::reference::buckling`], every [`BUCKLING_STEP_DEG`] of twist
+//!   and interpolated between (about 1.5 N untwisted; a cut or burn lowers
+//!   it). The Euler formula of the condensed column used before
+//!   ([`euler_formula_load_n`]) was 40% high untwisted and 25 times too high at
+//!   360 deg, where the struts' own modes come first. The shortening past the
+//!   cap goes into the buckling mode: it is taken out of the deviation, so
+//!   the rows coupled to the axial one (the twist torque) saturate with it.
+//! * The axial load on the bending: the load acts along the column's current
+//!   chord, so a pulled HSA pulls its top back toward the axis like a taut
+//!   string and a compressed one pushes it away (P-delta). The exact
+//!   beam-column increments of [`crate::beam_column`] (per bending plane, `EI`
+//!   from the condensed stiffness, on the top's offset and tilt from the base
+//!   axis) are added to the linear load. Checked against the reference
+//!   (`leap sim characterize`): before this, pulled HSAs had a tenth of the
+//!   reference's side forces; the phenomenological bending factors it
+//!   replaces (`1 - 0.9 P/P_cr`, `1 + 0.3 T/P_cr` capped at 1.5) could not
+//!   reach a string's `T/L`.
+//! * Not modelled: the side forces and cap moments of the buckled state
+//!   (the reference's buckled lattice pushes sideways by up to a fifth of the
+//!   axial load, in a direction its imperfections and the hand's motion
+//!   choose).
 //! * Viscoelasticity: a Prony series of polypropylene with three internal
 //!   states ([`PRONY_TAU_S`], [`PRONY_FRACTION`]) on the internal force state,
 //!   the load on the top cap (lattice frame, about the top point), updated by
@@ -61,8 +78,10 @@
 
 use nalgebra::{Isometry3, Matrix6, Translation3, UnitQuaternion, Vector3, Vector6};
 
+use crate::beam_column;
 use crate::frame;
 use crate::lattice::{self, Deviations, Params};
+use crate::reference;
 use crate::spec::{HsaError, HsaSpec};
 
 /// Spacing of the rebuilt lattice geometries along the twist path [deg].
@@ -77,6 +96,10 @@ pub const PRONY_TAU_S: [f64; 3] = [0.3, 3.0, 30.0];
 pub const PRONY_FRACTION: [f64; 3] = [0.12, 0.10, 0.10];
 /// Compressive load (fraction of P_cr) where softening starts.
 const BUCKLE_ONSET: f64 = 0.6;
+/// Twist spacing of the buckling eigenproblems [deg] (a multiple of
+/// [`GRID_STEP_DEG`] that divides the grid's span; the load changes by about
+/// 10% per 90 deg, and each eigenproblem costs about 15 ms).
+pub const BUCKLING_STEP_DEG: f64 = 90.0;
 
 /// Table resolution [deg].
 const TABLE_STEP_DEG: f64 = 1.0;
@@ -128,7 +151,9 @@ pub struct GridPoint {
     pub mechanism: [f64; 5],
     /// Path (holding) stiffness about the axis [N m/rad].
     pub path_stiffness: f64,
-    /// Euler load of the lattice column [N].
+    /// Buckling load of the lattice at rest at this twist, top clamped [N]
+    /// (geometric-stiffness eigenproblem, interpolated between every
+    /// [`BUCKLING_STEP_DEG`]).
     pub p_cr: f64,
 }
 
@@ -249,7 +274,11 @@ fn mechanism_of(k: &Matrix6<f64>) -> Option<([f64; 5], f64)> {
     Some(([m[0], m[1], m[2], m[3], m[4]], kp))
 }
 
-fn euler_load(k: &Matrix6<f64>, length: f64) -> f64 {
+/// The global Euler load `4 pi^2 EI / L^2` of the lattice as a clamped
+/// column, `EI` from the condensed stiffness: what the production model used
+/// before it took the eigenproblem's load (kept for `characterize`, which
+/// shows how far off it is: about 40% high untwisted, 25x at 360 deg).
+pub fn euler_formula_load_n(k: &Matrix6<f64>, length: f64) -> f64 {
     // bending in x-z plane: lateral x with tilt about y; in y-z: y with tilt about x
     let ei_x = length * (k[(4, 4)] - k[(0, 4)] * k[(0, 4)] / k[(0, 0)]);
     let ei_y = length * (k[(3, 3)] - k[(1, 3)] * k[(1, 3)] / k[(1, 1)]);
@@ -332,15 +361,29 @@ impl HsaModel {
                     twist_deg: th_deg,
                     what: "the stiffness of the five non-twist DOF (mechanism direction)".into(),
                 })?;
-            let p_cr = euler_load(&k, len);
             grid.push(GridPoint {
                 twist_rad: twist,
                 k,
                 geometric_length_m: len,
                 mechanism,
                 path_stiffness,
-                p_cr,
+                p_cr: f64::NAN,
             });
+        }
+        // the buckling load from the lattice's own eigenproblem, every
+        // BUCKLING_STEP_DEG (it varies slowly with twist), interpolated between
+        let every = (BUCKLING_STEP_DEG / GRID_STEP_DEG).round() as usize;
+        let coarse: Vec<f64> = grid
+            .iter()
+            .step_by(every)
+            .map(|g| {
+                let lat = lattice::build_lattice(spec, &dev, g.twist_rad * hand, params);
+                reference::buckling::buckling_of_lattice(&lat, &spec.damage.to_string())
+                    .map(|b| b.critical_load_n)
+            })
+            .collect::<Result<_, _>>()?;
+        for (i, g) in grid.iter_mut().enumerate() {
+            g.p_cr = catmull(&coarse, i as f64 / every as f64);
         }
         let theta0 = grid[0].twist_rad;
         let gstep = GRID_STEP_DEG.to_radians();
@@ -514,7 +557,15 @@ impl HsaModel {
         let dw = (lp.q_lat * r0.inverse()).scaled_axis();
         let delta = Vector6::new(dp.x, dp.y, dp.z, dw.x, dw.y, dw.z);
         let (hold, path_energy) = self.hold_and_energy(theta);
-        let mut g_top = self.elastic_load(&row, &delta);
+        // where the top is relative to the base axis (not to the rest path):
+        // the axial load acts along the column's current chord
+        let chord = [
+            lp.p_lat.x,
+            lp.p_lat.y,
+            row.rest[3] + dw.x,
+            row.rest[4] + dw.y,
+        ];
+        let mut g_top = self.elastic_load(&row, &delta, &chord, self.rest_length_m(theta));
         g_top[5] += hold;
         let energy_j = path_energy + hold * delta[5] + 0.5 * delta.dot(&(row.k * delta));
         Reading {
@@ -709,7 +760,13 @@ impl HsaModel {
 
     /// External load on the top about its rest point: linear stiffness with
     /// compression softening/buckling and P-delta bending.
-    fn elastic_load(&self, row: &Row, delta: &Vector6<f64>) -> Vector6<f64> {
+    fn elastic_load(
+        &self,
+        row: &Row,
+        delta: &Vector6<f64>,
+        chord: &[f64; 4],
+        length_m: f64,
+    ) -> Vector6<f64> {
         let lin = row.k * delta;
         let p_cr = row.p_cr;
         let axial = lin[2]; // > 0 tension (top pulled up), < 0 compression
@@ -720,21 +777,29 @@ impl HsaModel {
         } else {
             axial
         };
-        let bend = if axial_eff < 0.0 {
-            (1.0 - 0.9 * (-axial_eff / p_cr)).max(0.1)
-        } else {
-            (1.0 + 0.3 * axial_eff / p_cr).min(1.5)
-        };
-        if bend == 1.0 && axial_eff == axial {
-            return lin;
-        }
-        // K_s = S K S, S = diag(sqrt(bend) on x, y, rx, ry)
-        let sb = bend.sqrt();
-        let sv = Vector6::new(sb, sb, 1.0, sb, sb, 1.0);
-        let ds = delta.component_mul(&sv);
-        let mut out = (row.k * ds).component_mul(&sv);
-        // axial row: keep the coupling change but saturate the load
-        out[2] += axial_eff - axial;
+        // Past the cap the extra shortening goes into the buckling mode, not
+        // into axial strain of the lattice: it is taken out of the deviation,
+        // so that every row coupled to the axial one (the twist torque above
+        // all) stops growing with it, as the reference solver shows.
+        let mut d = *delta;
+        d[2] += (axial_eff - axial) / row.k[(2, 2)];
+        let mut out = row.k * d;
+        // The axial load P (tension > 0) acts on the column's bending along
+        // its current chord: exact beam-column increments
+        // ([`crate::beam_column`]) on where the top is relative to the base
+        // axis, per bending plane (x with ry, y with -rx), EI of the plane
+        // from the condensed stiffness.
+        let [x, y, rx, ry] = *chord;
+        let l = length_m;
+        let k = &row.k;
+        let ei_xz = l * (k[(4, 4)] - k[(0, 4)] * k[(0, 4)] / k[(0, 0)]);
+        let ei_yz = l * (k[(3, 3)] - k[(1, 3)] * k[(1, 3)] / k[(1, 1)]);
+        let (vv, vt, tt) = beam_column::top_end_increment(axial_eff, ei_xz, l);
+        out[0] += vv * x - vt * ry;
+        out[4] += -vt * x + tt * ry;
+        let (vv, vt, tt) = beam_column::top_end_increment(axial_eff, ei_yz, l);
+        out[1] += vv * y + vt * rx;
+        out[3] += vt * y + tt * rx;
         out
     }
 
@@ -892,7 +957,8 @@ impl HsaModel {
         self.row_at(twist_rad.clamp(lo, hi)).hold_torque
     }
 
-    /// Euler load of the lattice column at a lattice twist [N].
+    /// Buckling load of the lattice at a lattice twist [N] (its
+    /// eigenproblem; see [`GridPoint::p_cr`]).
     pub fn critical_load_n(&self, twist_rad: f64) -> f64 {
         let (lo, hi) = self.theta_range();
         self.row_at(twist_rad.clamp(lo, hi)).p_cr

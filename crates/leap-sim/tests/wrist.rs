@@ -223,3 +223,28 @@ fn recordings_are_deterministic_and_balanced() {
     let c = record_wrist(&other).unwrap();
     assert_ne!(c.t_base_platform_true, a.t_base_platform_true);
 }
+
+#[test]
+fn the_range_of_motion_stops_where_the_wrist_can_no_longer_stand() {
+    // At some of the rigid IK's extreme servo angles an HSA of this wrist
+    // buckles under the platform and the statics has no equilibrium; the
+    // range of motion must then report how far the wrist does get, not fail.
+    let spec = WristSpec::intact(Mechanism::paper_wrist(), &[1, 2, 3, 4, 5, 6]).unwrap();
+    let r = leap_sim::wrist::range_of_motion(&spec).unwrap();
+    let (sim, rigid) = (r.simulated.as_array(), r.rigid.as_array());
+    for k in 0..6 {
+        assert!(
+            sim[k].is_finite() && sim[k] > 0.0,
+            "axis {k}: simulated stroke {} (rigid {})",
+            sim[k],
+            rigid[k]
+        );
+    }
+    // measured 2026-12-17: the Y- and yaw- ends fold; if none did, this test
+    // would no longer exercise the fallback
+    assert!(
+        r.statics_limited.iter().flatten().any(|&b| b),
+        "no end folds: {:?}",
+        r.statics_limited
+    );
+}

@@ -278,8 +278,14 @@ pub fn rom(args: WristRomArgs) -> Result<()> {
         "axis", "paper", "rigid IK", "simulated", "sim/paper"
     );
     for k in 0..6 {
+        let limited = match report.statics_limited[k] {
+            [false, false] => "",
+            [true, false] => "  (+ end: the wrist folds before the IK's servo angles)",
+            [false, true] => "  (- end: the wrist folds before the IK's servo angles)",
+            [true, true] => "  (both ends: the wrist folds before the IK's servo angles)",
+        };
         println!(
-            "{:<6} {:>10.3} {:>12.3} {:>12.3} {:>10.2}  {}",
+            "{:<6} {:>10.3} {:>12.3} {:>12.3} {:>10.2}  {}{limited}",
             names[k],
             p[k] * scale[k],
             r[k] * scale[k],

@@ -8,16 +8,19 @@
 //! smallest positive `lambda` times the axial force of that unit solution is
 //! the critical load. Every member's own stress enters, so a cut or a burn
 //! changes the mode and the load through the structure, not through a
-//! formula. The problem is small (a few hundred DOF), so it is reduced to a
-//! standard symmetric one with the Cholesky factor of `K0` and solved densely.
+//! formula. The weakest mode is found by Lanczos iteration on the sparse
+//! (profile) tangents, cheap enough for the production model to take its
+//! buckling load from here at every lattice it builds.
 
 use nalgebra::{DMatrix, Vector6};
 
 use super::corotational::{EndState, Vector12};
 use super::newton;
-use super::structure::{NodeKind, Structure};
+use super::profile::ProfileMatrix;
+use super::structure::{NodeKind, Structure, StructureOptions};
 use super::ReferenceSolver;
 use crate::frame;
+use crate::lattice::Lattice;
 use crate::spec::HsaError;
 
 /// The weakest mode of a lattice under axial compression.
@@ -39,98 +42,233 @@ impl ReferenceSolver {
     }
 }
 
-fn buckling_of(st: &Structure, err: impl Fn(String) -> HsaError) -> Result<Buckling, HsaError> {
-    let rest = st.rest_state();
-    let n = st.n_free;
-    let full = newton::assemble(st, &rest, true, true)
-        .tangent
-        .expect("asked for");
-    let k0 = DMatrix::from_fn(n, n, |r, c| full.get(r, c));
-    let chol = k0
-        .clone()
-        .cholesky()
-        .ok_or_else(|| err("the rest tangent is not positive definite".into()))?;
-    // unit axial compression of the top, its other DOF held
-    let delta = Vector6::new(0.0, 0.0, -1.0, 0.0, 0.0, 0.0);
-    let kim = DMatrix::from_fn(n, 6, |r, c| full.get(r, n + c));
-    let rhs = -(&kim * nalgebra::DVector::from_column_slice(delta.as_slice()));
-    let ui = chol.solve(&rhs);
-    // axial force of the unit solution: the condensed stiffness times delta
-    let kmm = DMatrix::from_fn(6, 6, |r, c| full.get(n + r, n + c));
-    let dv = nalgebra::DVector::from_column_slice(delta.as_slice());
-    let load_on_top = &kmm * &dv + kim.transpose() * &ui;
-    let p1 = -load_on_top[2];
-    if p1.is_nan() || p1 <= 0.0 {
-        return Err(err(format!(
-            "a unit axial compression gives a non-compressive load {p1:e} N/m"
-        )));
-    }
-    let node_u = |i: usize| -> Vector6<f64> {
-        match st.kind[i] {
-            NodeKind::Free(r) => Vector6::from_iterator((0..6).map(|c| ui[r + c])),
-            NodeKind::Top => frame::rigid_link(&(st.x0[i] - st.top_master)) * delta,
-            _ => Vector6::zeros(),
+/// Lanczos steps at most; the weakest mode converges in a few dozen (the
+/// next modes lie at twice the load or more), the cap only bounds the work.
+const LANCZOS_MAX_STEPS: usize = 200;
+/// Converged when the Ritz residual is below this fraction of the eigenvalue.
+const LANCZOS_TOL: f64 = 1e-10;
+
+/// `(K0 + lambda K_sigma) phi = 0` at the rest state, in profile storage.
+pub(crate) struct Eigenproblem {
+    /// Rest tangent of the free DOF (as assembled).
+    pub k0: ProfileMatrix,
+    /// The same, factorised (LDL^T, positive definite).
+    k0_factor: ProfileMatrix,
+    /// Stress stiffness of the unit axial compression's member forces.
+    pub ks: ProfileMatrix,
+    /// Compressive axial load of the unit compression [N per m].
+    pub p1: f64,
+}
+
+impl Eigenproblem {
+    pub(crate) fn at_rest(
+        st: &Structure,
+        err: &impl Fn(String) -> HsaError,
+    ) -> Result<Self, HsaError> {
+        let rest = st.rest_state();
+        let n = st.n_free;
+        let full = newton::assemble(st, &rest, true, true)
+            .tangent
+            .expect("asked for");
+        // the free block of the tangent with the master (the costly part is
+        // the assembly; the master's rows only follow the free ones)
+        let mut k0 = ProfileMatrix::new(st.profile.clone());
+        for (i, &first) in st.profile.iter().enumerate() {
+            for j in first..=i {
+                k0.add(i, j, full.get(i, j));
+            }
         }
-    };
-    let mut ks = DMatrix::<f64>::zeros(n, n);
-    for el in &st.elements {
-        let es = EndState {
-            xa: rest.x[el.a],
-            xb: rest.x[el.b],
-            ra: rest.r[el.a],
-            rb: rest.r[el.b],
+        let mut k0_factor = k0.clone();
+        match k0_factor.factor() {
+            Ok(0) => {}
+            Ok(neg) => {
+                return Err(err(format!(
+                    "the rest tangent is not positive definite ({neg} negative pivots)"
+                )))
+            }
+            Err(z) => {
+                return Err(err(format!(
+                    "the rest tangent is singular (pivot {} = {:e})",
+                    z.row, z.value
+                )))
+            }
+        }
+        // unit axial compression of the top, its other DOF held
+        let delta = Vector6::new(0.0, 0.0, -1.0, 0.0, 0.0, 0.0);
+        let mut ui: Vec<f64> = (0..n)
+            .map(|r| -(0..6).map(|c| full.get(r, n + c) * delta[c]).sum::<f64>())
+            .collect();
+        k0_factor.solve(&mut ui);
+        // axial force of the unit solution: the condensed stiffness times delta
+        let load_z = (0..6)
+            .map(|c| full.get(n + 2, n + c) * delta[c])
+            .sum::<f64>()
+            + (0..n).map(|r| full.get(r, n + 2) * ui[r]).sum::<f64>();
+        let p1 = -load_z;
+        if p1.is_nan() || p1 <= 0.0 {
+            return Err(err(format!(
+                "a unit axial compression gives a non-compressive load {p1:e} N/m"
+            )));
+        }
+        let node_u = |i: usize| -> Vector6<f64> {
+            match st.kind[i] {
+                NodeKind::Free(r) => Vector6::from_iterator((0..6).map(|c| ui[r + c])),
+                NodeKind::Top => frame::rigid_link(&(st.x0[i] - st.top_master)) * delta,
+                _ => Vector6::zeros(),
+            }
         };
-        let mut ue = Vector12::zeros();
-        ue.fixed_rows_mut::<6>(0).copy_from(&node_u(el.a));
-        ue.fixed_rows_mut::<6>(6).copy_from(&node_u(el.b));
-        let d = el.b_matrix(&es) * ue;
-        let (_, kl) = el.local_law(&nalgebra::SVector::<f64, 7>::zeros());
-        let fl = kl * d;
-        let kg = el.geometric_stiffness(&es, &fl);
-        for (bi, na) in [el.a, el.b].into_iter().enumerate() {
-            let NodeKind::Free(ra) = st.kind[na] else {
-                continue;
+        let mut ks = ProfileMatrix::new(st.profile.clone());
+        for el in &st.elements {
+            let es = EndState {
+                xa: rest.x[el.a],
+                xb: rest.x[el.b],
+                ra: rest.r[el.a],
+                rb: rest.r[el.b],
             };
-            for (bj, nb) in [el.a, el.b].into_iter().enumerate() {
-                let NodeKind::Free(rb) = st.kind[nb] else {
+            let mut ue = Vector12::zeros();
+            ue.fixed_rows_mut::<6>(0).copy_from(&node_u(el.a));
+            ue.fixed_rows_mut::<6>(6).copy_from(&node_u(el.b));
+            let d = el.b_matrix(&es) * ue;
+            let (_, kl) = el.local_law(&nalgebra::SVector::<f64, 7>::zeros());
+            let fl = kl * d;
+            let kg = el.geometric_stiffness(&es, &fl);
+            for (bi, na) in [el.a, el.b].into_iter().enumerate() {
+                let NodeKind::Free(ra) = st.kind[na] else {
                     continue;
                 };
-                for r in 0..6 {
-                    for c in 0..6 {
-                        ks[(ra + r, rb + c)] += kg[(6 * bi + r, 6 * bj + c)];
+                for (bj, nb) in [el.a, el.b].into_iter().enumerate() {
+                    let NodeKind::Free(rb) = st.kind[nb] else {
+                        continue;
+                    };
+                    for r in 0..6 {
+                        for c in 0..6 {
+                            // lower triangle only: (i, j) and (j, i) are one entry
+                            if ra + r >= rb + c {
+                                ks.add(ra + r, rb + c, kg[(6 * bi + r, 6 * bj + c)]);
+                            }
+                        }
                     }
                 }
             }
         }
+        Ok(Eigenproblem {
+            k0,
+            k0_factor,
+            ks,
+            p1,
+        })
     }
-    // (K0 + lambda Ks) phi = 0  <=>  L^-1 (-Ks) L^-T y = (1/lambda) y
-    let l = chol.l();
-    let linv = l
-        .clone()
-        .solve_lower_triangular(&DMatrix::identity(n, n))
-        .ok_or_else(|| err("the Cholesky factor of the rest tangent is singular".into()))?;
-    let c = &linv * (-&ks) * linv.transpose();
-    let c = 0.5 * (&c + c.transpose());
-    let eig = c.symmetric_eigen();
-    let (imax, mu) =
-        eig.eigenvalues
-            .iter()
-            .enumerate()
-            .fold((0, f64::NEG_INFINITY), |(bi, bv), (i, &v)| {
-                if v > bv {
-                    (i, v)
+
+    /// Largest `mu` of `-K_sigma phi = mu K0 phi` (so `lambda = 1 / mu` is
+    /// the smallest positive load factor) and its mode, by Lanczos in the
+    /// `K0` inner product with full reorthogonalisation: only products with
+    /// the two tangents and solves with the sparse factor of `K0`, where the
+    /// dense eigenproblem of a few hundred DOF cost about 0.2 s per lattice.
+    pub(crate) fn weakest_mode(&self) -> Result<(f64, Vec<f64>), String> {
+        let n = self.k0.dim();
+        let dot = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(x, y)| x * y).sum::<f64>();
+        let axpy = |y: &mut [f64], a: f64, x: &[f64]| {
+            y.iter_mut().zip(x).for_each(|(yi, xi)| *yi += a * xi);
+        };
+        // a start with no symmetry of the lattice (a symmetric start could
+        // be orthogonal to the weakest mode); deterministic
+        let v: Vec<f64> = (0..n)
+            .map(|i| {
+                let h = (i as u64 + 1).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+                (h >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+            })
+            .collect();
+        let bv = self.k0.mul_vec(&v);
+        let norm = dot(&v, &bv).sqrt();
+        let mut q: Vec<Vec<f64>> = vec![v.iter().map(|x| x / norm).collect()];
+        let mut bq: Vec<Vec<f64>> = vec![bv.iter().map(|x| x / norm).collect()];
+        let (mut alpha, mut beta) = (Vec::<f64>::new(), Vec::<f64>::new());
+        let steps = LANCZOS_MAX_STEPS.min(n);
+        for j in 0..steps {
+            let mq: Vec<f64> = self.ks.mul_vec(&q[j]).into_iter().map(|x| -x).collect();
+            let a = dot(&q[j], &mq);
+            let mut w = mq;
+            self.k0_factor.solve(&mut w);
+            axpy(&mut w, -a, &q[j]);
+            if j > 0 {
+                axpy(&mut w, -beta[j - 1], &q[j - 1]);
+            }
+            for _ in 0..2 {
+                for i in 0..=j {
+                    let c = dot(&bq[i], &w);
+                    axpy(&mut w, -c, &q[i]);
+                }
+            }
+            let bw = self.k0.mul_vec(&w);
+            let b = dot(&w, &bw).max(0.0).sqrt();
+            alpha.push(a);
+            let m = j + 1;
+            let t = DMatrix::from_fn(m, m, |r, c| {
+                if r == c {
+                    alpha[r]
+                } else if r == c + 1 {
+                    beta[c]
+                } else if c == r + 1 {
+                    beta[r]
                 } else {
-                    (bi, bv)
+                    0.0
                 }
             });
+            let eig = t.symmetric_eigen();
+            let (imax, theta) = eig.eigenvalues.iter().enumerate().fold(
+                (0, f64::NEG_INFINITY),
+                |(bi, bv), (i, &v)| {
+                    if v > bv {
+                        (i, v)
+                    } else {
+                        (bi, bv)
+                    }
+                },
+            );
+            let s = eig.eigenvectors.column(imax);
+            let residual = b * s[m - 1].abs();
+            let done = residual <= LANCZOS_TOL * theta.abs() || b <= 1e-300 || m == steps;
+            if done {
+                if residual > 1e-6 * theta.abs() {
+                    return Err(format!(
+                        "the buckling eigenproblem did not converge in {m} Lanczos steps \
+                         (residual {residual:e} of {theta:e})"
+                    ));
+                }
+                let mut phi = vec![0.0; n];
+                for i in 0..m {
+                    axpy(&mut phi, s[i], &q[i]);
+                }
+                return Ok((theta, phi));
+            }
+            beta.push(b);
+            q.push(w.iter().map(|x| x / b).collect());
+            bq.push(bw.iter().map(|x| x / b).collect());
+        }
+        Err("the buckling eigenproblem has no DOF".into())
+    }
+}
+
+fn buckling_of(st: &Structure, err: impl Fn(String) -> HsaError) -> Result<Buckling, HsaError> {
+    let problem = Eigenproblem::at_rest(st, &err)?;
+    let (mu, phi) = problem.weakest_mode().map_err(&err)?;
+    finish(st, problem.p1, mu, &phi, &err)
+}
+
+/// The load and the shape of the mode from `mu` and its eigenvector.
+pub(crate) fn finish(
+    st: &Structure,
+    p1: f64,
+    mu: f64,
+    phi: &[f64],
+    err: &impl Fn(String) -> HsaError,
+) -> Result<Buckling, HsaError> {
     if mu.is_nan() || mu <= 0.0 {
         return Err(err(
             "no compressive buckling mode (no positive eigenvalue)".into()
         ));
     }
     let lambda = 1.0 / mu;
-    let y = eig.eigenvectors.column(imax).into_owned();
-    let phi = linv.transpose() * y;
     // where the mode's translations peak
     let (mut best, mut z_best) = (0.0, 0.0);
     for (i, k) in st.kind.iter().enumerate() {
@@ -146,6 +284,54 @@ fn buckling_of(st: &Structure, err: impl Fn(String) -> HsaError) -> Result<Buckl
         critical_load_n: lambda * p1,
         critical_shortening_m: lambda,
         mode_peak_height: z_best / st.top_master.z,
+    })
+}
+
+/// The same eigenproblem solved densely (a test's independent check of the
+/// Lanczos solve): Cholesky of `K0`, the standard symmetric problem, all
+/// eigenvalues.
+#[cfg(test)]
+pub(crate) fn buckling_dense_of(st: &Structure) -> Result<Buckling, HsaError> {
+    let err = |what: String| HsaError::NoEquilibrium {
+        damage: "test structure".into(),
+        what,
+    };
+    let p = Eigenproblem::at_rest(st, &err)?;
+    let n = p.k0.dim();
+    let k0 = DMatrix::from_fn(n, n, |r, c| p.k0.get(r, c));
+    let ks = DMatrix::from_fn(n, n, |r, c| p.ks.get(r, c));
+    let chol = k0
+        .cholesky()
+        .ok_or_else(|| err("not positive definite".into()))?;
+    let linv = chol
+        .l()
+        .solve_lower_triangular(&DMatrix::identity(n, n))
+        .ok_or_else(|| err("singular factor".into()))?;
+    let c = &linv * (-&ks) * linv.transpose();
+    let c = 0.5 * (&c + c.transpose());
+    let eig = c.symmetric_eigen();
+    let (imax, mu) =
+        eig.eigenvalues
+            .iter()
+            .enumerate()
+            .fold((0, f64::NEG_INFINITY), |(bi, bv), (i, &v)| {
+                if v > bv {
+                    (i, v)
+                } else {
+                    (bi, bv)
+                }
+            });
+    let phi = linv.transpose() * eig.eigenvectors.column(imax);
+    finish(st, p.p1, mu, phi.as_slice(), &err)
+}
+
+/// Buckling of a lattice at rest, top clamped (the production model's
+/// buckling load at each twist it rebuilds the lattice at).
+pub fn buckling_of_lattice(lat: &Lattice, damage: &str) -> Result<Buckling, HsaError> {
+    let st = Structure::of_lattice(lat, &StructureOptions::default());
+    buckling_of(&st, |what| HsaError::NoEquilibrium {
+        damage: damage.to_string(),
+        what: format!("buckling of the lattice at rest: {what}"),
     })
 }
 

@@ -69,6 +69,27 @@ impl ProfileMatrix {
         }
     }
 
+    /// `y = A x` with the symmetric matrix as stored (before
+    /// [`ProfileMatrix::factor`], which overwrites it): the buckling
+    /// eigenproblem needs products with both tangents, never their inverse
+    /// but one.
+    pub fn mul_vec(&self, x: &[f64]) -> Vec<f64> {
+        assert_eq!(x.len(), self.n, "vector length against matrix order");
+        let mut y = vec![0.0; self.n];
+        for i in 0..self.n {
+            let fi = self.first[i];
+            let si = self.start[i];
+            let mut acc = 0.0;
+            for j in fi..i {
+                let v = self.data[si + j - fi];
+                acc += v * x[j];
+                y[j] += v * x[i];
+            }
+            y[i] += acc + self.data[si + i - fi] * x[i];
+        }
+        y
+    }
+
     /// Factorise in place into L D L^T; returns the number of negative
     /// pivots, or the first pivot below `1e-13` of the largest diagonal.
     pub fn factor(&mut self) -> Result<usize, ZeroPivot> {
@@ -166,6 +187,15 @@ mod tests {
         let mut b: Vec<f64> = (0..n)
             .map(|i| (0..n).map(|j| dense[(i, j)] * x[j]).sum())
             .collect();
+        let y = m.mul_vec(&x);
+        for i in 0..n {
+            let want: f64 = (0..n).map(|j| dense[(i, j)] * x[j]).sum();
+            assert!(
+                (y[i] - want).abs() < 1e-12,
+                "product row {i}: {} vs {want}",
+                y[i]
+            );
+        }
         let neg = m.factor().unwrap();
         let eig = dense.symmetric_eigenvalues();
         assert_eq!(neg, eig.iter().filter(|v| **v < 0.0).count());

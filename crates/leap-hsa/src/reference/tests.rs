@@ -206,6 +206,32 @@ fn a_clamped_column_buckles_at_the_euler_load() {
 }
 
 #[test]
+fn the_lanczos_buckling_load_is_the_dense_eigenproblems() {
+    // intact, cut, burned and repaired lattices, untwisted and twisted: the
+    // sparse iteration must find the same weakest mode as the full spectrum
+    for (spec, twist_deg) in specs().into_iter().zip([0.0, 150.0, -60.0, 300.0, 90.0]) {
+        let dev = crate::lattice::Deviations::of(spec.specimen);
+        let lat = crate::lattice::build_lattice(
+            &spec,
+            &dev,
+            f64::to_radians(twist_deg) * spec.handedness.sign(),
+            &crate::lattice::Params::default(),
+        );
+        let st = Structure::of_lattice(&lat, &Default::default());
+        let sparse = buckling_of_structure(&st).unwrap();
+        let dense = super::buckling::buckling_dense_of(&st).unwrap();
+        let e = sparse.critical_load_n / dense.critical_load_n - 1.0;
+        assert!(
+            e.abs() < 1e-7,
+            "{} at {twist_deg} deg: Lanczos {} N, dense {} N",
+            spec.damage,
+            sparse.critical_load_n,
+            dense.critical_load_n
+        );
+    }
+}
+
+#[test]
 fn small_motions_give_the_production_models_wrench() {
     for spec in specs().into_iter().take(2) {
         let model = HsaModel::build(&spec).unwrap();
@@ -348,6 +374,43 @@ fn an_intact_hsa_compressed_past_its_buckling_load_carries_about_that_load() {
             assert!(
                 fz > 0.85 * p_cr && fz < 1.05 * p_cr,
                 "dz {dz}: axial force {fz} N against a buckling load of {p_cr} N"
+            );
+        }
+    }
+}
+
+#[test]
+fn the_axial_load_moves_the_top_sideways_as_in_the_reference() {
+    // The production model's chord law (beam-column increments) against the
+    // reference: top moved 1 mm sideways, its tilt held, while pulled 1 mm
+    // (about 2.7 N: a taut string pulls the top back) and pushed 0.35 mm
+    // (about 1 N, two thirds of the buckling load: the column pushes the top
+    // further out, P-delta). Measured 2026-12-17: pulled, production
+    // 0.0572 N, reference 0.0545 N; pushed, -0.0062 N and -0.0119 N (before
+    // the chord law: 0.011 N pulled, about +0.006 N pushed).
+    let spec = HsaSpec::intact(Specimen::Seeded(3));
+    let model = HsaModel::build(&spec).unwrap();
+    let rest = model.rest_pose(0.0, 0.0);
+    let at = |dx: f64, dz: f64| {
+        Isometry3::from_parts(
+            Translation3::from(rest.translation.vector + Vector3::new(dx, 0.0, dz)),
+            rest.rotation,
+        )
+    };
+    for (dz, rel_tol) in [(1e-3, 0.15), (-0.35e-3, f64::NAN)] {
+        let mut r = ReferenceSolver::new(&spec).unwrap();
+        r.solve(&at(0.0, dz), 0.0).unwrap();
+        let fr = r.solve(&at(1e-3, dz), 0.0).unwrap()[0];
+        let fp = model.wrench_quasi_static_near(&at(1e-3, dz), 0.0, 0.0)[0];
+        if dz > 0.0 {
+            assert!(
+                (fp / fr - 1.0).abs() < rel_tol,
+                "pulled {dz} m: production fx {fp} N, reference {fr} N"
+            );
+        } else {
+            assert!(
+                fr < 0.0 && fp < 0.0 && fp.abs() > 0.3 * fr.abs() && fp.abs() < 3.0 * fr.abs(),
+                "pushed {dz} m: production fx {fp} N, reference {fr} N"
             );
         }
     }

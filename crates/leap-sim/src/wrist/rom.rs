@@ -6,7 +6,10 @@
 //! angles and the platform settles, on six twin HSAs under its own weight,
 //! wherever the statics put it. The simulated stroke is the reached
 //! excursion along that axis, end to end; the parasitic motion on the other
-//! axes is reported too. Nothing here is tuned: the twin stands as calibrated.
+//! axes is reported too. Where the platform cannot stand at the IK's servo
+//! angles (an HSA buckles and the wrist folds), the end is the farthest
+//! fraction of the way to them where it still stands, and it is marked.
+//! Nothing here is tuned: the twin stands as calibrated.
 
 // Fixed-size per-axis arrays (6 pose axes, 4 features) read clearest with
 // index loops.
@@ -29,7 +32,17 @@ pub struct RangeOfMotionReport {
     pub parasitic: [[f64; 6]; 6],
     /// Simulated / paper, per axis.
     pub simulated_over_paper: [f64; 6],
+    /// Per axis, per end (+, -): the rigid extreme needs servo angles at
+    /// which the platform has no equilibrium on the twin (an HSA buckles
+    /// under the load and the wrist folds); the end is then the farthest
+    /// fraction of those angles, along the straight servo path from zero,
+    /// where the platform still stands (to 1/1024 of the path).
+    #[serde(default)]
+    pub statics_limited: [[bool; 2]; 6],
 }
+
+/// Bisection steps on the fraction of a servo command the wrist can stand.
+const STAND_BISECTIONS: usize = 10;
 
 /// Range of motion of the wrist in `spec` (upright, its own weight and payload).
 pub fn range_of_motion(spec: &WristSpec) -> Result<RangeOfMotionReport, SimError> {
@@ -41,6 +54,7 @@ pub fn range_of_motion(spec: &WristSpec) -> Result<RangeOfMotionReport, SimError
     let base_eq = model.equilibrium(&vec![0.0; m.actuator_count()], &none, None)?;
     let mut simulated = [0.0; 6];
     let mut parasitic = [[0.0; 6]; 6];
+    let mut statics_limited = [[false; 2]; 6];
     let half = rigid.as_array();
     for axis in 0..6 {
         let mut ends = [0.0; 2];
@@ -63,7 +77,27 @@ pub fn range_of_motion(spec: &WristSpec) -> Result<RangeOfMotionReport, SimError
                     what: format!("range of motion, axis {axis}"),
                     source: e,
                 })?;
-            let eq = model.equilibrium(&servo, &none, Some(&target))?;
+            let eq = match model.equilibrium(&servo, &none, Some(&target)) {
+                Ok(eq) => eq,
+                Err(_) => {
+                    // where along the way to those angles it still stands
+                    statics_limited[axis][e] = true;
+                    let mut good = base_eq.clone();
+                    let (mut lo, mut hi) = (0.0, 1.0);
+                    for _ in 0..STAND_BISECTIONS {
+                        let f = 0.5 * (lo + hi);
+                        let part: Vec<f64> = servo.iter().map(|a| f * a).collect();
+                        match model.equilibrium(&part, &none, Some(&good.t_base_platform)) {
+                            Ok(eq) => {
+                                good = eq;
+                                lo = f;
+                            }
+                            Err(_) => hi = f,
+                        }
+                    }
+                    good
+                }
+            };
             let d = increment_between(&base_eq.t_base_platform, &eq.t_base_platform);
             ends[e] = d[axis];
             for k in 0..6 {
@@ -86,5 +120,6 @@ pub fn range_of_motion(spec: &WristSpec) -> Result<RangeOfMotionReport, SimError
         simulated: RangeOfMotion::from_array(simulated),
         parasitic,
         simulated_over_paper: ratio,
+        statics_limited,
     })
 }
