@@ -67,8 +67,11 @@ def test_predict_equals_leap_predict(cli, trained):
     got = model.predict(poses, weights)
     assert got.shape == want.shape and got.dtype == np.float64
     np.testing.assert_allclose(got, want, **F32)
-    # Lists and float32 arrays are accepted (converted to float64).
-    np.testing.assert_allclose(model.predict(poses[:3].tolist(), weights), want[:3], **F32)
+    # Lists are accepted (converted to float64): the same numbers as the array of
+    # the same rows. (Against the CLI's rows a 3-row batch may differ by more than
+    # F32: another batch size takes other matmul kernels, and adapted weights with
+    # cancelling signs amplify that; the full batch above is the CLI comparison.)
+    np.testing.assert_array_equal(model.predict(poses[:3].tolist(), weights), model.predict(poses[:3], weights))
 
 
 def test_adapt_equals_leap_adapt(cli, trained, tmp_path):
