@@ -486,6 +486,24 @@ fn demo_quick_writes_the_report_and_plots_and_is_deterministic() {
         assert!(a["online"].get(k).is_some(), "online.{k} missing");
     }
     assert!(p.join("a/online_error_over_time.png").exists());
+    // Each event stream against itself recorded without the event: identical before it
+    // (beyond the anti-alias filter's 0.1 s), or the figures compare different motions.
+    let det = a["online"]["detectability"]["by_kind"]
+        .as_object()
+        .expect("online.detectability.by_kind");
+    assert!(!det.is_empty());
+    for (k, d) in det {
+        assert_eq!(
+            d["largest_change_before_event"].as_f64(),
+            Some(0.0),
+            "{k}: the streams with and without the event differ before it"
+        );
+        let of = d["of"].as_u64().unwrap();
+        assert!(
+            of > 0 && d["rms_2s_above_misfit"].as_u64().unwrap() <= of,
+            "{k}"
+        );
+    }
     let sh = &a["single_hsa"];
     for k in [
         "mean_mse_reduction",

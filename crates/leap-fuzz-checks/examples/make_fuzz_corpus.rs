@@ -110,6 +110,54 @@ fn transform(child: &str, ns: i64) -> TransformStamped {
 }
 
 /// Zeroes the uncompressed-data CRC of every top-level chunk record.
+/// The same schemas, channels and messages in lz4 chunks of 2 kB.
+fn rechunked_lz4(bag: &[u8]) -> Vec<u8> {
+    use std::collections::BTreeMap;
+    let mut out = std::io::Cursor::new(Vec::new());
+    let mut w = mcap::WriteOptions::new()
+        .profile("ros2")
+        .compression(Some(mcap::Compression::Lz4))
+        .chunk_size(Some(2048))
+        .create(&mut out)
+        .expect("lz4 writer");
+    let mut channels: BTreeMap<u16, u16> = BTreeMap::new();
+    for m in mcap::MessageStream::new(bag).expect("seed bag reads") {
+        let m = m.expect("seed bag message");
+        let id = match channels.get(&m.channel.id) {
+            Some(&id) => id,
+            None => {
+                let sid = match &m.channel.schema {
+                    Some(s) => w.add_schema(&s.name, &s.encoding, &s.data).expect("schema"),
+                    None => 0,
+                };
+                let id = w
+                    .add_channel(
+                        sid,
+                        &m.channel.topic,
+                        &m.channel.message_encoding,
+                        &m.channel.metadata,
+                    )
+                    .expect("channel");
+                channels.insert(m.channel.id, id);
+                id
+            }
+        };
+        w.write_to_known_channel(
+            &mcap::records::MessageHeader {
+                channel_id: id,
+                sequence: m.sequence,
+                log_time: m.log_time,
+                publish_time: m.publish_time,
+            },
+            &m.data,
+        )
+        .expect("message");
+    }
+    w.finish().expect("lz4 bag closes");
+    drop(w);
+    out.into_inner()
+}
+
 fn without_chunk_crcs(mut b: Vec<u8>) -> Vec<u8> {
     let mut at = 8usize;
     while at + 9 <= b.len() {
@@ -184,6 +232,12 @@ fn main() {
         export_bag(std::slice::from_ref(&seg), None, &p, &cfg).expect("seed bag");
         let bytes = std::fs::read(&p).unwrap();
         put(&root, "mcap_import", &format!("{name}.mcap"), &bytes);
+        if compress {
+            // The exporter writes zstd only; the reader also takes lz4 (other
+            // MCAP writers use it), so the same messages re-chunked with lz4 by
+            // the mcap crate's writer seed that decoder too.
+            put(&root, "mcap_import", "lz4.mcap", &rechunked_lz4(&bytes));
+        }
         if !compress {
             // Chunk CRC 0 means "not checked" (MCAP spec): mutations inside the
             // chunk then reach the record parser, CDR decoder and alignment

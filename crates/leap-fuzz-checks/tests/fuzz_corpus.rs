@@ -178,3 +178,21 @@ fn sparse_samples_far_apart_do_not_blow_up_the_grid() {
         .to_string();
     assert!(err.contains("grid instants"), "{err}");
 }
+
+/// The lz4 seed is the zstd seed's messages re-chunked by the mcap crate's own
+/// writer (make_fuzz_corpus): both decompressors must hand the importer the same
+/// records, so the two import to the same rows.
+#[test]
+fn the_lz4_seed_imports_the_rows_of_the_zstd_seed() {
+    let cfg =
+        leap_bag::TopicsConfig::from_toml_str(leap_fuzz_checks::bag::TOPICS_TF_SERVO).unwrap();
+    let read = |name: &str| {
+        let p = fuzz_dir().join("corpus/mcap_import").join(name);
+        let bytes = std::fs::read(&p).unwrap();
+        leap_bag::import_bag_bytes(&bytes, &p, &cfg).unwrap()
+    };
+    let (lz4, zstd) = (read("lz4.mcap"), read("zstd.mcap"));
+    assert!(lz4.report.rows > 0);
+    assert_eq!(lz4.report.rows, zstd.report.rows);
+    assert_eq!(lz4.segments, zstd.segments);
+}

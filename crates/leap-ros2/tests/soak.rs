@@ -440,18 +440,28 @@ fn spawn_node(dir: &Path, tag: &str, cfg: &str, log: &Path) -> KillOnDrop {
         .append(true)
         .open(log)
         .unwrap();
-    KillOnDrop(
-        Command::new(env!("CARGO_BIN_EXE_leap-ros2-node"))
-            .arg("--model")
-            .arg(dir.join("model"))
-            .arg("--config")
-            .arg(&cfg_path)
-            // RustDDS logs every full wake-up pipe at info: thousands of lines a second.
-            .env("RUST_LOG", "info,rustdds=warn")
-            .stderr(Stdio::from(log))
-            .spawn()
-            .expect("node binary starts"),
-    )
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_leap-ros2-node"));
+    cmd.arg("--model")
+        .arg(dir.join("model"))
+        .arg("--config")
+        .arg(&cfg_path)
+        // RustDDS logs every full wake-up pipe at info: thousands of lines a second.
+        .env("RUST_LOG", "info,rustdds=warn")
+        .stderr(Stdio::from(log));
+    if tag == "main" {
+        // For profiling the node under test alone (docs/soak.md, "Where the memory goes"),
+        // e.g. LEAP_SOAK_MAIN_NODE_ENV="LD_PRELOAD=/usr/lib/heaptrack/libheaptrack_preload.so
+        // DUMP_HEAPTRACK_OUTPUT=/tmp/node.raw": space-separated NAME=VALUE pairs.
+        if let Ok(extra) = std::env::var("LEAP_SOAK_MAIN_NODE_ENV") {
+            for pair in extra.split_whitespace() {
+                let (k, v) = pair.split_once('=').unwrap_or_else(|| {
+                    panic!("LEAP_SOAK_MAIN_NODE_ENV: '{pair}' is not NAME=VALUE")
+                });
+                cmd.env(k, v);
+            }
+        }
+    }
+    KillOnDrop(cmd.spawn().expect("node binary starts"))
 }
 
 fn rss(pid: u32) -> Option<(u64, u64)> {

@@ -36,7 +36,7 @@ use leap_method::{
     adapt_guarded, AdaptConfig, GuardConfig, LeapModel, OnlineAdapter, OnlineConfig,
     TrustedWeights, Window, Wrench,
 };
-use leap_sim::{DamageSchedule, NoProgress, RecordSpec};
+use leap_sim::{DamageSchedule, NoProgress, RecordSpec, SensorConfig};
 use rayon::prelude::*;
 use serde_json::{json, Value};
 
@@ -235,6 +235,74 @@ fn stats(v: &[f64]) -> Value {
     })
 }
 
+/// How much one damage event changes what the F/T sensor reads, in units of the sensor's
+/// white noise (with its quantisation): the stream with the event against the same stream
+/// (same specimen, motion and noise draws) recorded without it. It separates a detector
+/// that misses a visible change from a change no detector could see.
+struct Detectability {
+    /// Largest change over components in the first two samples from the event on.
+    jump: f64,
+    /// Largest RMS change over components in the 2 s from the event on.
+    rms_2s: f64,
+    /// Largest change earlier than the recording's anti-alias filter half-width (0.1 s)
+    /// before the event: 0 when the two streams agree there, as they must (the zero-phase
+    /// filter spreads a step over +-0.1 s).
+    before: f64,
+    /// What the detector competes with: the largest RMS over components of the online
+    /// estimate's a priori residual in the 2 s before the event (misfit plus noise).
+    misfit_before: f64,
+    /// Largest difference of the recorded top positions in those 2 s, metres.
+    pose_m: f64,
+}
+
+fn detectability(
+    with: &Stream,
+    without: &Stream,
+    online: &[Wrench],
+    te: f64,
+    sensors: &SensorConfig,
+) -> Option<Detectability> {
+    let sf = (sensors.force_sigma_n.powi(2) + sensors.force_resolution_n.powi(2) / 12.0).sqrt();
+    let st = (sensors.torque_sigma_nm.powi(2) + sensors.torque_resolution_nm.powi(2) / 12.0).sqrt();
+    if with.t_s.len() != without.t_s.len()
+        || online.len() != with.t_s.len()
+        || !(sf > 0.0 && st > 0.0)
+    {
+        return None;
+    }
+    let sigma = [sf, sf, sf, st, st, st];
+    let (i0, i1) = (index_at(&with.t_s, te), index_at(&with.t_s, te + 2.0));
+    if i1 <= i0 + 2 {
+        return None;
+    }
+    let d = |i: usize, c: usize| (with.wrenches[i][c] - without.wrenches[i][c]) / sigma[c];
+    let max_abs = |r: std::ops::Range<usize>| {
+        r.flat_map(|i| (0..6).map(move |c| (i, c)))
+            .map(|(i, c)| d(i, c).abs())
+            .fold(0.0f64, f64::max)
+    };
+    let rms_2s = (0..6)
+        .map(|c| ((i0..i1).map(|i| d(i, c).powi(2)).sum::<f64>() / (i1 - i0) as f64).sqrt())
+        .fold(0.0f64, f64::max);
+    let (b0, b1) = (index_at(&with.t_s, te - 2.1), index_at(&with.t_s, te - 0.1));
+    let misfit_before = (0..6)
+        .map(|c| {
+            let r = |i: usize| (with.wrenches[i][c] - online[i][c]) / sigma[c];
+            ((b0..b1).map(|i| r(i).powi(2)).sum::<f64>() / (b1 - b0).max(1) as f64).sqrt()
+        })
+        .fold(0.0f64, f64::max);
+    let pose_m = (i0..i1)
+        .map(|i| (with.poses[i].translation.vector - without.poses[i].translation.vector).norm())
+        .fold(0.0f64, f64::max);
+    Some(Detectability {
+        jump: max_abs(i0..i0 + 2),
+        rms_2s,
+        before: max_abs(0..b1),
+        misfit_before,
+        pose_m,
+    })
+}
+
 /// Runs the study on `model`; returns the report's `online` section.
 pub fn run_online(
     model: &LeapModel,
@@ -318,14 +386,20 @@ pub fn run_online(
     }
     let t = Instant::now();
     progress.start_phase("online: recordings", cases.len() as u64);
-    let recorded: Vec<(Segment, Stream)> = cases
+    // Each single-event stream also without its event, for the detectability figures.
+    let recorded: Vec<(Segment, Stream, Option<Stream>)> = cases
         .par_iter()
         .map(|c| {
             let intact = leap_sim::record_segment(&c.intact)
                 .with_context(|| format!("recording {}", c.intact.specimen_name))?;
             let stream = record_stream(&c.stream, &c.events)?;
+            let without = if !c.faults && c.name != "showcase" {
+                Some(record_stream(&c.stream, "")?)
+            } else {
+                None
+            };
             progress.advance(1);
-            Ok((intact, stream))
+            Ok((intact, stream, without))
         })
         .collect::<Result<_>>()?;
     progress.finish_phase();
@@ -345,7 +419,8 @@ pub fn run_online(
     let mut update_s = Vec::new();
     let mut showcase = None;
     let mut showcase_events = Vec::new();
-    for (c, (intact, mut stream)) in cases.iter().zip(recorded) {
+    let mut detect: BTreeMap<&str, Vec<(String, bool, Detectability)>> = BTreeMap::new();
+    for (c, (intact, mut stream, without)) in cases.iter().zip(recorded) {
         let start = initial_weights(model, &intact)?;
         let var = track::reference_variance(&intact.wrenches);
         let n = stream.t_s.len();
@@ -415,6 +490,15 @@ pub fn run_online(
             if let Some(d) = d {
                 e.0.push(d);
             }
+            if let Some(x) = without
+                .as_ref()
+                .and_then(|w| detectability(&stream, w, &r.online, te, &c.stream.sensors))
+            {
+                detect
+                    .entry(kind)
+                    .or_default()
+                    .push((c.name.clone(), d.is_some(), x));
+            }
         }
         progress.advance(1);
     }
@@ -443,6 +527,43 @@ pub fn run_online(
             (*k, v)
         })
         .collect();
+    let detectability: BTreeMap<&str, Value> = detect
+        .iter()
+        .map(|(k, v)| {
+            let pick = |det: bool, f: fn(&Detectability) -> f64| -> Vec<f64> {
+                v.iter().filter(|x| x.1 == det).map(|x| f(&x.2)).collect()
+            };
+            let per_event: BTreeMap<&str, Value> = v
+                .iter()
+                .map(|(n, det, x)| {
+                    (
+                        n.as_str(),
+                        json!({"detected": det, "jump": x.jump, "rms_2s": x.rms_2s,
+                               "misfit_rms_before": x.misfit_before,
+                               "before": x.before, "pose_change_m": x.pose_m}),
+                    )
+                })
+                .collect();
+            let rms: Vec<f64> = v.iter().map(|x| x.2.rms_2s).collect();
+            (
+                *k,
+                json!({
+                    "detected": {"jump": stats(&pick(true, |x| x.jump)),
+                                 "rms_2s": stats(&pick(true, |x| x.rms_2s))},
+                    "missed": {"jump": stats(&pick(false, |x| x.jump)),
+                               "rms_2s": stats(&pick(false, |x| x.rms_2s))},
+                    "misfit_rms_before": stats(&v.iter().map(|x| x.2.misfit_before).collect::<Vec<_>>()),
+                    "rms_2s_above_misfit": v.iter().filter(|x| x.2.rms_2s > x.2.misfit_before).count(),
+                    "rms_2s_below_1": rms.iter().filter(|&&r| r < 1.0).count(),
+                    "rms_2s_below_3": rms.iter().filter(|&&r| r < 3.0).count(),
+                    "of": v.len(),
+                    "largest_change_before_event":
+                        v.iter().map(|x| x.2.before).fold(0.0f64, f64::max),
+                    "per_event": per_event,
+                }),
+            )
+        })
+        .collect();
     let rec_vals: Vec<f64> = recovery.values().flatten().copied().collect();
     timings.insert("total_s".into(), t_all.elapsed().as_secs_f64());
     let fa_rate = if intact_hours > 0.0 {
@@ -455,6 +576,17 @@ pub fn run_online(
         "detection_delay_s": {
             "per_event": delays,
             "summary": summary,
+        },
+        "detectability": {
+            "definition": "each single-event stream against the same stream (specimen, motion \
+                           and noise draws) recorded without its event: the change of the F/T \
+                           reading in units of the sensor's white noise with its quantisation \
+                           (force and torque separately), largest over the six components; \
+                           jump: first two samples from the event; rms_2s: RMS over the 2 s \
+                           from the event (the issue's detection-delay target); \
+                           misfit_rms_before: the online estimate's residual over the 2 s \
+                           before the event in the same units, what a detector competes with",
+            "by_kind": detectability,
         },
         "false_alarms_per_hour": fa_rate,
         "false_alarms": {
@@ -578,6 +710,17 @@ pub fn print_summary(v: &Value) {
                 s["of"],
                 s["median"].as_f64().unwrap_or(f64::NAN),
                 s["max"].as_f64().unwrap_or(f64::NAN)
+            );
+        }
+    }
+    if let Some(m) = v["detectability"]["by_kind"].as_object() {
+        for (k, d) in m {
+            println!(
+                "  detectability, {k}: {}/{} change the F/T reading by more than the residual's \
+                 misfit in the 2 s after the event (RMS, missed ones median {:.1} noise sd)",
+                d["rms_2s_above_misfit"],
+                d["of"],
+                d["missed"]["rms_2s"]["median"].as_f64().unwrap_or(f64::NAN)
             );
         }
     }
