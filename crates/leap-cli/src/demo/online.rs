@@ -281,16 +281,18 @@ fn detectability(
             .map(|(i, c)| d(i, c).abs())
             .fold(0.0f64, f64::max)
     };
-    let rms_2s = (0..6)
-        .map(|c| ((i0..i1).map(|i| d(i, c).powi(2)).sum::<f64>() / (i1 - i0) as f64).sqrt())
-        .fold(0.0f64, f64::max);
+    // The largest RMS over the six components of `f(sample, component)` over `r`.
+    let largest_rms = |r: std::ops::Range<usize>, f: &dyn Fn(usize, usize) -> f64| {
+        let n = r.len().max(1) as f64;
+        (0..6)
+            .map(|c| (r.clone().map(|i| f(i, c).powi(2)).sum::<f64>() / n).sqrt())
+            .fold(0.0f64, f64::max)
+    };
+    let rms_2s = largest_rms(i0..i1, &d);
     let (b0, b1) = (index_at(&with.t_s, te - 2.1), index_at(&with.t_s, te - 0.1));
-    let misfit_before = (0..6)
-        .map(|c| {
-            let r = |i: usize| (with.wrenches[i][c] - online[i][c]) / sigma[c];
-            ((b0..b1).map(|i| r(i).powi(2)).sum::<f64>() / (b1 - b0).max(1) as f64).sqrt()
-        })
-        .fold(0.0f64, f64::max);
+    let misfit_before = largest_rms(b0..b1, &|i, c| {
+        (with.wrenches[i][c] - online[i][c]) / sigma[c]
+    });
     let pose_m = (i0..i1)
         .map(|i| (with.poses[i].translation.vector - without.poses[i].translation.vector).norm())
         .fold(0.0f64, f64::max);
