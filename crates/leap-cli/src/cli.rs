@@ -178,6 +178,13 @@ pub struct CharacterizeArgs {
     /// Poses per second taken along that trajectory.
     #[arg(long, default_value_t = 2.5)]
     pub reference_pose_hz: f64,
+    /// Seed of that trajectory (default: --seed; the checked HSAs stay those of --seed).
+    #[arg(long)]
+    pub reference_trajectory_seed: Option<u64>,
+    /// Write every checked pose's reference and production wrench into the JSON
+    /// (`reference_check.cases[].per_pose`).
+    #[arg(long)]
+    pub reference_per_pose: bool,
 }
 
 #[derive(Debug, Args)]

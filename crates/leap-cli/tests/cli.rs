@@ -647,6 +647,39 @@ fn characterize_writes_json_and_plot_and_campaign_writes_a_manifest() {
     assert_eq!(cases.len(), 4);
     assert_eq!(cases[0]["poses"].as_u64().unwrap(), 6, "2 s at 2.5 Hz");
     assert!(cases[0]["restarts_from_rest"].is_u64());
+    assert!(
+        cases[0].get("per_pose").is_none(),
+        "per-pose data only when asked"
+    );
+    assert_eq!(c["reference_check"]["trajectory_seed"].as_u64(), Some(1));
+    // pose by pose, along another trajectory
+    ok(
+        &[
+            "sim",
+            "characterize",
+            "--specimens",
+            "2",
+            "--reference-seconds",
+            "1",
+            "--reference-trajectory-seed",
+            "3",
+            "--reference-per-pose",
+            "--json",
+            "out/char3.json",
+        ],
+        p,
+    );
+    let c3 = json(&p.join("out/char3.json"));
+    assert_eq!(c3["reference_check"]["trajectory_seed"].as_u64(), Some(3));
+    for case in c3["reference_check"]["cases"].as_array().unwrap() {
+        let per = case["per_pose"].as_array().unwrap();
+        assert_eq!(per.len() as u64, case["poses"].as_u64().unwrap());
+        for q in per {
+            assert_eq!(q["reference"].as_array().unwrap().len(), 6);
+            assert_eq!(q["production"].as_array().unwrap().len(), 6);
+            assert!(q["shortening_m"].as_f64().unwrap().is_finite());
+        }
+    }
     assert_eq!(
         &std::fs::read(p.join("out/char.png")).unwrap()[1..4],
         b"PNG"

@@ -20,9 +20,9 @@
 use std::time::Instant;
 
 use leap_hsa::characterize::{reference_cases, ReferenceCheck, ReferenceError};
-use leap_hsa::reference::{CheckResult, ReferenceSolver};
+use leap_hsa::reference::{CheckResult, PoseComparison, ReferenceSolver};
 use leap_hsa::{HsaModel, HsaSpec};
-use nalgebra::Vector6;
+use nalgebra::{UnitQuaternion, Vector3, Vector6};
 
 use crate::error::SimError;
 use crate::motion::physics_servo;
@@ -38,6 +38,8 @@ pub struct CheckConfig {
     pub pose_hz: f64,
     /// Seed of the trajectory (a recording's seed).
     pub seed: u64,
+    /// Keep every pose's two wrenches in the result ([`CheckResult::per_pose`]).
+    pub per_pose: bool,
 }
 
 impl Default for CheckConfig {
@@ -49,6 +51,7 @@ impl Default for CheckConfig {
             seconds: 20.0,
             pose_hz: 2.5,
             seed: 1,
+            per_pose: false,
         }
     }
 }
@@ -108,6 +111,7 @@ pub fn check(
     let (mut se_pre, mut sr_pre, mut n_pre) = ([0.0; 6], [0.0; 6], 0usize);
     let (mut iterations, mut cuts, mut switches, mut restarts) = (0, 0, 0, 0);
     let mut failed_poses = Vec::new();
+    let mut per_pose = Vec::new();
     let mut compared = 0usize;
     for (i, (pose, servo, twist)) in poses.iter().enumerate() {
         progress.inc(1);
@@ -145,6 +149,22 @@ pub fn check(
         switches += solver.last.branch_switches;
         let shortening = model.rest_length_m(*twist) - pose.translation.vector.z;
         let buckled = shortening > critical_shortening_m;
+        if cfg.per_pose {
+            let untwisted = pose.rotation
+                * UnitQuaternion::from_axis_angle(&Vector3::z_axis(), *twist).inverse();
+            let r = untwisted.scaled_axis();
+            let p = pose.translation.vector;
+            per_pose.push(PoseComparison {
+                index: i,
+                t_s: i as f64 / cfg.pose_hz,
+                position_m: [p.x, p.y, p.z],
+                tilt_rad: [r.x, r.y, r.z],
+                lattice_twist_rad: *twist,
+                shortening_m: shortening,
+                reference: wr.into(),
+                production: wp.into(),
+            });
+        }
         for c in 0..6 {
             se[c] += (wp[c] - wr[c]).powi(2);
             sr[c] += wr[c].powi(2);
@@ -196,6 +216,7 @@ pub fn check(
         newton_iterations: iterations,
         step_cuts: cuts,
         reference_seconds: started.elapsed().as_secs_f64(),
+        per_pose,
     })
 }
 
@@ -253,10 +274,32 @@ mod tests {
             seconds: 1.0,
             pose_hz: 10.0,
             seed: 1,
+            per_pose: true,
         };
         let (name, spec) = &reference_cases(1)[0];
         let r = check(name, spec, &cfg, &crate::NoProgress).unwrap();
         assert_eq!(r.poses, 11);
+        // the per-pose wrenches are what the summary was computed from
+        assert_eq!(r.per_pose.len(), r.poses);
+        for c in 0..6 {
+            let (mut se, mut sr) = (0.0, 0.0);
+            for q in &r.per_pose {
+                se += (q.production[c] - q.reference[c]).powi(2);
+                sr += q.reference[c].powi(2);
+            }
+            let rel = (se / sr).sqrt();
+            assert!(
+                (rel - r.relative_rms_error[c]).abs() <= 1e-12 * rel.max(1.0),
+                "component {c}: {rel} from the poses, {} in the summary",
+                r.relative_rms_error[c]
+            );
+        }
+        let past = r
+            .per_pose
+            .iter()
+            .filter(|q| q.shortening_m > r.critical_shortening_m)
+            .count();
+        assert_eq!(past, r.poses_past_buckling);
         assert!(r.relative_rms_error.iter().all(|e| e.is_finite()), "{r:?}");
         assert!(r.reference_rms.iter().all(|v| *v > 0.0), "{r:?}");
         assert!(r.critical_shortening_m > 1e-4 && r.critical_shortening_m < 2e-3);

@@ -78,7 +78,8 @@ pub fn characterize(args: CharacterizeArgs) -> Result<()> {
         let cfg = leap_sim::reference_check::CheckConfig {
             seconds: args.reference_seconds,
             pose_hz: args.reference_pose_hz,
-            seed: args.seed,
+            seed: args.reference_trajectory_seed.unwrap_or(args.seed),
+            per_pose: args.reference_per_pose,
         };
         let progress = CliProgress::new();
         let (table, check) = leap_sim::reference_check::check_all(args.seed, &cfg, &progress)

@@ -215,6 +215,30 @@ pub struct CheckResult {
     pub step_cuts: usize,
     /// Wall time of the reference solves [s].
     pub reference_seconds: f64,
+    /// Each compared pose's two wrenches, when asked for (empty otherwise): what
+    /// the errors above summarise, for reading the two models pose by pose.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub per_pose: Vec<PoseComparison>,
+}
+
+/// One pose of a reference check: where the top was and what each model answers.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct PoseComparison {
+    /// Index of the pose along the trajectory and its time [s].
+    pub index: usize,
+    pub t_s: f64,
+    /// Top position in the base frame [m].
+    pub position_m: [f64; 3],
+    /// The top's rotation in the base frame, with the lattice twist about the
+    /// axis taken out first: a rotation vector `[rx, ry, rz]` [rad] (the tilt).
+    pub tilt_rad: [f64; 3],
+    /// Lattice twist the recorder knows [rad].
+    pub lattice_twist_rad: f64,
+    /// Rest length at that twist minus the top's height [m] (> 0: compressed).
+    pub shortening_m: f64,
+    /// Wrench on the base, reference and production model, `[fx fy fz tx ty tz]`.
+    pub reference: [f64; 6],
+    pub production: [f64; 6],
 }
 
 #[cfg(test)]
