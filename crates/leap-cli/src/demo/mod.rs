@@ -84,7 +84,7 @@ impl DemoSettings {
                 batch_size: 1024,
                 ensemble_k: 30,
                 ensemble_samples: 400,
-                campaign_seconds_override: Some(1.0),
+                campaign_seconds_override: Some(4.0),
                 intact_s: 4.0,
                 window_s: 4.0,
                 test_s: 3.0,
