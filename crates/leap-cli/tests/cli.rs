@@ -539,7 +539,8 @@ fn demo_quick_writes_the_report_and_plots_and_is_deterministic() {
         let c = arr6(&sh["uncertainty"][k]);
         assert!(c.iter().all(|v| (0.0..=1.0).contains(v)), "{k} {c:?}");
     }
-    assert!(sh["mean_mse_reduction"].as_f64().unwrap().is_finite());
+    // Even the quick demo's small model must gain from adapting to the cut.
+    assert!(m > 0.0, "mean MSE reduction {m}");
     let per = sh["per_damage"].as_array().unwrap();
     assert!(!per.is_empty());
     for r in per {
@@ -630,10 +631,20 @@ fn characterize_writes_json_and_plot_and_campaign_writes_a_manifest() {
     );
     assert!(s.contains("N/mm"), "{s}");
     let c = json(&p.join("out/char.json"));
-    for k in ["intact", "one_vertical_cut", "repaired"] {
-        let mean = c["kz_n_per_mm"][k]["mean"].as_f64().unwrap();
-        assert!(mean > 0.0, "{k}");
-    }
+    let kz = |k: &str| c["kz_n_per_mm"][k]["mean"].as_f64().unwrap();
+    // The calibration's targets: intact HSAs 0.33-0.36 N/mm (measured spread of
+    // five), a vertical cut softer than intact.
+    assert!(
+        (0.30..=0.39).contains(&kz("intact")),
+        "intact {}",
+        kz("intact")
+    );
+    assert!(
+        kz("one_vertical_cut") < kz("intact"),
+        "{}",
+        c["kz_n_per_mm"]
+    );
+    assert!(kz("repaired") > 0.0);
     assert!(!c["kz_vs_twist"].as_array().unwrap().is_empty());
     for k in ["intact", "one_vertical_cut", "burned", "repaired"] {
         let row = c["reference_error"][k].as_array().unwrap();

@@ -119,6 +119,26 @@ mod tests {
             assert!(tt < last, "{f}: {tt} after {last}");
             last = tt;
         }
+        // Two classical buckling loads, independent of the closed forms:
+        // at P = pi^2 EI/L^2 (u = pi) the fixed-guided column buckles, so the
+        // sideways stiffness with the end rotation held vanishes, and Livesley's
+        // s is pi^2/4 there.
+        let pi = std::f64::consts::PI;
+        let (vv, _, tt) = top_end_increment(-pi * pi * ei / (l * l), ei, l);
+        let k_lin_vv = 12.0 * ei / l.powi(3);
+        assert!(((vv + k_lin_vv) / k_lin_vv).abs() < 1e-9, "{vv}");
+        let want_tt = (pi * pi / 4.0 - 4.0) * ei / l;
+        assert!((tt / want_tt - 1.0).abs() < 1e-9, "{tt} vs {want_tt}");
+        // At P = pi^2 EI/(4 L^2) (u = pi/2) the cantilever (top free to turn
+        // and sway) buckles: the top-end stiffness matrix is singular.
+        let (vv, vt, tt) = top_end_increment(-pi * pi * ei / (4.0 * l * l), ei, l);
+        let (kvv, kvt, ktt) = (k_lin_vv + vv, 6.0 * ei / (l * l) + vt, 4.0 * ei / l + tt);
+        let det = kvv * ktt - kvt * kvt;
+        assert!(
+            det.abs() < 1e-9 * (k_lin_vv * 4.0 * ei / l),
+            "det {det} (unloaded {})",
+            k_lin_vv * 4.0 * ei / l
+        );
         // the cap: beyond 95% of the Euler load nothing changes any more
         assert_eq!(
             top_end_increment(-0.99 * euler, ei, l),

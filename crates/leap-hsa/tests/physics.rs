@@ -528,9 +528,30 @@ fn compression_softens_and_saturates() {
         m.wrench_quasi_static(&p, 0.0)[2]
     };
     let p_cr = m.critical_load_n(0.0);
-    assert!(fz(-1e-5) < 0.0);
-    let deep = fz(-0.02);
-    assert!(deep < 0.0 && -deep <= p_cr * 1.0001, "{deep} vs {p_cr}");
+    let k_zz = m.stiffness_at(0.0)[(2, 2)];
+    // Far below the buckling load the column is linear elastic ...
+    let small = fz(-1e-5);
+    assert!(
+        (small / (-1e-5 * k_zz) - 1.0).abs() < 1e-3,
+        "{small} vs {}",
+        -1e-5 * k_zz
+    );
+    // ... then softens: the secant stiffness never rises as the shortening
+    // grows, and by 5 mm it is a fraction of the elastic one ...
+    let secant = |dz: f64| fz(dz) / dz;
+    let first = secant(-1e-5);
+    let mut last = first;
+    for dz in [-3e-4, -6e-4, -1e-3, -2e-3, -5e-3] {
+        let s = secant(dz);
+        assert!(s <= last * (1.0 + 1e-9), "secant {s} at {dz} after {last}");
+        last = s;
+    }
+    assert!(last < 0.5 * first, "secant {last} at 5 mm against {first}");
+    // ... and the load saturates at the lattice's buckling load: a plateau
+    // (the post-buckling load of a clamped column stays at P_cr to first order).
+    let (deep, deeper) = (fz(-0.01), fz(-0.02));
+    assert!((-deep / p_cr - 1.0).abs() < 0.01, "{deep} vs {p_cr}");
+    assert!((deeper / deep - 1.0).abs() < 1e-3, "{deeper} vs {deep}");
     // tension keeps its linear stiffness
     assert!((fz(1e-4) / (1e-4 * m.stiffness_at(0.0)[(2, 2)]) - 1.0).abs() < 1e-6);
 }
@@ -607,6 +628,19 @@ fn repairs_must_be_cuts_present_in_the_damage() {
     let rep = HsaModel::build(&s).unwrap().wrench_quasi_static(&p, 0.0);
     let burn_only = model("B C0").wrench_quasi_static(&p, 0.0);
     assert!((rep - burn_only).norm() > 1e-6);
+    // and a glued joint carries load again: the repaired lattice's axial
+    // stiffness is nearer the uncut one than the cut one (the paper's repairs
+    // differ from intact by about 9%, a cut takes about 14% off).
+    let kz = |m: &HsaModel| kz_twist_free(&m.stiffness_at(0.0));
+    let (k_rep, k_burn, k_cut) = (
+        kz(&HsaModel::build(&s).unwrap()),
+        kz(&model("B C0")),
+        kz(&model("VC A1, B C0")),
+    );
+    assert!(
+        (k_rep - k_burn).abs() < (k_cut - k_burn).abs(),
+        "repaired {k_rep}, uncut {k_burn}, cut {k_cut}"
+    );
 }
 
 /// The top at `twist` on the rest path, moved `dz` along the axis.

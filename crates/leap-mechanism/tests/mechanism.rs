@@ -5,7 +5,9 @@
 
 use std::path::Path;
 
-use leap_mechanism::{apply_increment, transport_wrench, Mechanism, MechanismError, MechanismFile};
+use leap_mechanism::{
+    apply_increment, transport_wrench, Mechanism, MechanismError, MechanismFile, RangeOfMotion,
+};
 use nalgebra::{Isometry3, Point3, UnitQuaternion, Vector3, Vector6};
 
 fn example_path() -> std::path::PathBuf {
@@ -249,4 +251,15 @@ fn rigid_range_of_motion_is_symmetric_in_x_y() {
     let z = rom.z_m;
     assert!((z - 0.0072).abs() < 0.5e-3, "z stroke {z}");
     assert!(rom.x_m > 0.0 && rom.y_m > 0.0 && rom.yaw_rad > 0.0);
+    // The six legs sit in 120-degree symmetric pairs, so the strokes along x and
+    // y are close (the paper measured 15.5 and 15 mm on the real wrist).
+    let paper = RangeOfMotion::paper();
+    let ratio = rom.x_m / rom.y_m;
+    assert!(
+        (ratio - 1.0).abs() < 0.2,
+        "x {} y {} (paper's ratio {})",
+        rom.x_m,
+        rom.y_m,
+        paper.x_m / paper.y_m
+    );
 }

@@ -954,8 +954,11 @@ mod tests {
     use rand::{RngExt, SeedableRng};
     use rand_chacha::ChaCha8Rng;
 
-    /// The blocked cross-validation as first written: per-block Gram matrices from
-    /// scalar dot products, one penalty and one column at a time.
+    /// The blocked cross-validation written independently of the production path:
+    /// per-block Gram matrices from scalar dot products, each penalty's weights by a
+    /// direct solve of the ridge normal equations toward the prior (no
+    /// eigendecomposition), each fold's error summed over its held-out rows (not
+    /// from the sufficient statistics).
     fn reference_blocked_cv(
         y: &[f64],
         t: &[f64],
@@ -988,19 +991,21 @@ mod tests {
         let mut lambdas = vec![0.0];
         lambdas.extend((0..=56).map(|step| lmax * 10f64.powf(-(step as f64) / 4.0)));
         let mut sse = vec![0.0f64; lambdas.len()];
-        for (g_f, b_f, tt_f) in &blocks {
+        for (f, (g_f, b_f, _)) in blocks.iter().enumerate() {
+            let (s0, s1) = (f * n / folds, (f + 1) * n / folds);
             let g_tr = &g_all - g_f;
-            let e = SymmetricEigen::new(g_tr.clone());
-            let c = e.eigenvectors.tr_mul(&(&b_all - b_f - &g_tr * &a0));
+            let b_tr = &b_all - b_f;
             for (li, &lam) in lambdas.iter().enumerate() {
-                let mut a = a0.clone();
-                for i in 0..k {
-                    let d = e.eigenvalues[i].max(0.0) + lam;
-                    if d > 0.0 {
-                        a += e.eigenvectors.column(i) * (c[i] / d);
-                    }
-                }
-                sse[li] += tt_f - 2.0 * a.dot(b_f) + a.dot(&(g_f * &a));
+                // (G + lam I) a = b + lam a0: least squares pulled toward the prior
+                let lhs = &g_tr + DMatrix::<f64>::identity(k, k) * lam;
+                let rhs = &b_tr + &a0 * lam;
+                let a = lhs.lu().solve(&rhs).expect("training folds are full rank");
+                sse[li] += (s0..s1)
+                    .map(|s| {
+                        let p: f64 = (0..k).map(|i| a[i] * y[i * n + s]).sum();
+                        (t[s] - p).powi(2)
+                    })
+                    .sum::<f64>();
             }
         }
         let (best, best_sse) = sse

@@ -77,7 +77,26 @@ fn the_true_single_damage_ranks_first_and_the_posterior_is_proper() {
         assert!(dg.single_log_likelihood.iter().all(|&v| v <= 0.0));
         // 500 i.i.d. samples: the correlation correction must not invent dependence.
         assert!(dg.effective_samples.iter().all(|&v| v > 100.0), "{dg:?}");
+        // and with that much data the answer is confident, not only first
+        assert!(top.posterior > 0.5, "d{k}: posterior {}", top.posterior);
     }
+    // The negative control: an intact HSA is diagnosed intact.
+    let rec = p.recording("fresh", vec![false; 6], 500, 950);
+    let window = Window {
+        poses: &rec.poses,
+        extra: None,
+        wrenches: &rec.wrenches,
+    };
+    let dg = diagnose(m, &window, &cfg).unwrap();
+    assert!(
+        dg.ranking[0].coordinates.is_empty() && dg.ranking[0].posterior > 0.5,
+        "intact: ranking starts {:?}",
+        dg.ranking
+            .iter()
+            .take(3)
+            .map(|c| (&c.label, c.posterior))
+            .collect::<Vec<_>>()
+    );
 }
 
 #[test]

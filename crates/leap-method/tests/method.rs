@@ -263,7 +263,52 @@ fn ridge_fallback_engages_on_short_window_and_is_reported() {
     assert!(lam.iter().all(|l| *l > 0.0));
     assert_eq!(a.notes.len(), 6);
     assert!(a.notes[0].contains("30 samples"), "{}", a.notes[0]);
-    assert!(a.weights.weights.iter().flatten().all(|v| v.is_finite()));
+    // On fresh data of the same damage the penalised weights still adapt (they
+    // beat weights adapted to the intact HSA) and cost little against plain
+    // least squares on the same 30 samples (this synthetic problem is nearly
+    // noise-free, so the plain solve is no worse here).
+    let plain = adapt(
+        m,
+        &w,
+        &AdaptConfig {
+            max_condition: f64::INFINITY,
+            blocked_cv_folds: 0,
+            min_samples_per_member: 0.0,
+            ..AdaptConfig::default()
+        },
+    )
+    .unwrap();
+    assert!(plain.ridge_lambda.is_none());
+    let fresh = p.recording("short", vec![true, false, true, false], 1000, 55);
+    let (e_ridge, e_plain) = (
+        mse_sum(
+            &predict_adapted(m, &a.weights, &fresh.poses, None).unwrap(),
+            &fresh.wrenches,
+        ),
+        mse_sum(
+            &predict_adapted(m, &plain.weights, &fresh.poses, None).unwrap(),
+            &fresh.wrenches,
+        ),
+    );
+    let intact = p.recording("short", vec![false; 4], 2000, 56);
+    let intact = adapt(
+        m,
+        &Window {
+            poses: &intact.poses,
+            extra: None,
+            wrenches: &intact.wrenches,
+        },
+        &AdaptConfig::default(),
+    )
+    .unwrap();
+    let e_intact = mse_sum(
+        &predict_adapted(m, &intact.weights, &fresh.poses, None).unwrap(),
+        &fresh.wrenches,
+    );
+    assert!(
+        e_ridge < e_intact && e_ridge < 1.1 * e_plain,
+        "ridge {e_ridge}, plain {e_plain}, intact weights {e_intact}"
+    );
     // A long window of the same damage is solved by plain least squares unless ill-conditioned.
     let long = p.recording("long", vec![true, false, true, false], 2000, 6);
     let w = Window {
@@ -347,7 +392,13 @@ fn adaptation_beats_intact_weights_on_unseen_double_damage_and_paths_agree() {
         .unwrap();
     // The synthetic wrench is linear in the features: the linear baseline is near exact.
     assert!(mse_sum(&lin, &test.wrenches) < 1e-12 * (1.0 + mse_sum(&pb, &test.wrenches)) + 1e-9);
-    assert!(mse_sum(&ft, &test.wrenches).is_finite());
+    // Fitting the last layer on the damaged window beats weights adapted on the
+    // intact one.
+    let (e_ft, e_before) = (mse_sum(&ft, &test.wrenches), mse_sum(&pb, &test.wrenches));
+    assert!(
+        e_ft < e_before,
+        "fine-tuned {e_ft}, intact weights {e_before}"
+    );
 }
 
 #[test]

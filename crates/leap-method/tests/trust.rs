@@ -141,7 +141,6 @@ fn weights_already_right_are_kept() {
         "{:?}",
         j.judgement.verdict
     );
-    // Whatever was accepted is no worse than the truth on held-out time.
     let kept = j
         .judgement
         .components
@@ -149,10 +148,21 @@ fn weights_already_right_are_kept() {
         .filter(|c| !c.accepted)
         .count();
     assert!(kept >= 4, "{:?}", j.judgement.components);
-    for c in &j.judgement.components {
-        if !c.accepted {
-            assert!(c.heldout_mse_new.unwrap() >= 0.98 * c.heldout_mse_previous);
-        }
+    // Whatever it chose, kept or accepted, is no worse than the truth on fresh
+    // data from the same process (not the guard's own held-out split).
+    let nf = 3000;
+    let xf = features(nf, 70);
+    let mf = toy.members(&xf, nf);
+    let tf = targets(&mf, nf, &a, 1.0, 80);
+    let (chosen, truth) = (mse_of(&mf, nf, &j.weights, &tf), mse_of(&mf, nf, &a, &tf));
+    for c in 0..6 {
+        assert!(
+            chosen[c] <= 1.01 * truth[c],
+            "component {c}: {} fresh against {} for the truth ({:?})",
+            chosen[c],
+            truth[c],
+            j.judgement.components[c]
+        );
     }
 }
 
@@ -340,6 +350,14 @@ fn guarded_adaptation_on_a_trained_model_round_trips_its_file_and_predicts_with_
     assert!(std
         .iter()
         .all(|s| s.iter().all(|v| v.is_finite() && *v > 0.0)));
+    // The bands mean what they say on a fresh recording of the same state.
+    let ratio2 = back.posterior.as_ref().unwrap().band_ratio_2();
+    let (c1, c2) = coverage(&mean, &std, &ratio2, &test.wrenches);
+    eprintln!("fresh coverage: 1 sigma {c1:?}, 2 sigma {c2:?}");
+    for c in 0..6 {
+        assert!((c1[c] - 0.683).abs() < 0.15, "1 sigma {c1:?}");
+        assert!(c2[c] > 0.85, "2 sigma {c2:?}");
+    }
     // The live one-sample predictor gives the batched mean and std (the node's path).
     let mut live = AdaptedPredictor::with_trusted(&model, &back).unwrap();
     assert!(live.has_std());
@@ -382,6 +400,13 @@ fn guarded_adaptation_on_a_trained_model_round_trips_its_file_and_predicts_with_
     };
     let g2 = adapt_guarded(&model, &w2, &GuardConfig::default(), Some(&back)).unwrap();
     assert!(!g2.judgement.verdict.is_refusal());
+    let accepted = g2
+        .judgement
+        .components
+        .iter()
+        .filter(|c| c.accepted)
+        .count();
+    assert!(accepted <= 2, "{:?}", g2.judgement.components);
     // Weights without a posterior: a clear error, not silent zeros.
     let e = predict_adapted_with_std(&model, &TrustedWeights::plain(plain), &test.poses, None)
         .unwrap_err()

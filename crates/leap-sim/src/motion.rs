@@ -700,11 +700,17 @@ mod tests {
         // Twist stays within the physical single-HSA limit of one full turn.
         assert!(twist_max <= 2.0 * PI + 0.05);
         // Hand-like speeds: axial speed capped near 4 cm/s, lateral near 5 cm/s.
-        let mut max_ax_speed = 0.0f64;
+        let (mut max_ax_speed, mut max_lat_speed) = (0.0f64, 0.0f64);
         for w in qs.windows(2) {
             max_ax_speed = max_ax_speed.max((w[1].axial_m - w[0].axial_m).abs() * hz);
+            let (dx, dy) = (
+                w[1].lateral_m[0] - w[0].lateral_m[0],
+                w[1].lateral_m[1] - w[0].lateral_m[1],
+            );
+            max_lat_speed = max_lat_speed.max(dx.hypot(dy) * hz);
         }
         assert!(max_ax_speed < 0.045, "axial speed {max_ax_speed}");
+        assert!(max_lat_speed < 0.055, "lateral speed {max_lat_speed}");
         // Pauses exist: a fair share of samples where the hand barely moves.
         let still = qs
             .windows(2)

@@ -329,5 +329,21 @@ mod tests {
         ] {
             assert!(v.iter().all(|e| e.is_finite()), "{v:?}");
         }
+        // The production model's state against the reference along the default
+        // recording (docs/twin.md sections 8-9; measured 2026-12-17: fz 7.1, 18.6,
+        // 7.8, 7.7% and tz 22.6, 15.6, 21.4, 21.5% for intact, cut, burned,
+        // repaired): a change that makes the axial force or torque worse fails.
+        // (Short of buckling the two do not agree to the small-strain limit either:
+        // fz differs by 7-19% there, in tension at large twist.)
+        for c in &check.cases {
+            let e = c.relative_rms_error;
+            assert!(e[2] < 0.2 && e[5] < 0.25, "{}: {e:?}", c.case);
+            assert!(c.poses_past_buckling < c.poses, "{}", c.case);
+            assert!(
+                c.relative_rms_error_before_buckling.is_some(),
+                "{}: no pose short of buckling",
+                c.case
+            );
+        }
     }
 }

@@ -1196,12 +1196,26 @@ mod tests {
             assert!((f_world - cf.force_world_n).norm() < 1e-6);
             let n = f_world.norm();
             assert!(n > 0.2, "push {push}: force {n}");
-            let pen = -sp.signed_distance_m;
+            // Independently of the contact law's own form: the wall and the
+            // wrist are two springs in series along the wall's normal, so the
+            // force is the push over the sum of their compliances. The wrist's
+            // compliance at the tip, from its diagonal stiffness about the
+            // platform origin (small rotations): a tip force f is the wrench
+            // (f, r x f), which moves the tip by C_t f + (C_r (r x f)) x r.
+            let r_tip = wrist.rest.rotation * Vector3::new(0.0, 0.0, stylus);
+            let nrm = r_wb.inverse() * Vector3::new(0.0, -1.0, 0.0);
+            let kk = wrist.stiffness;
+            let rot = r_tip.cross(&nrm);
+            let rot = Vector3::new(rot.x / kk[3], rot.y / kk[4], rot.z / kk[5]);
+            let d = Vector3::new(nrm.x / kk[0], nrm.y / kk[1], nrm.z / kk[2]) + rot.cross(&r_tip);
+            let k_tip = 1.0 / d.dot(&nrm);
+            let want = push / (1.0 / k + 1.0 / k_tip);
             assert!(
-                (pen - n / k).abs() < contact.smoothing_m,
-                "push {push}: penetration {pen} vs F/k {}",
-                n / k
+                (n / want - 1.0).abs() < 0.05,
+                "push {push}: force {n} N, series springs {want} N (k_tip {k_tip})"
             );
+            let pen = -sp.signed_distance_m;
+            assert!(pen > 0.0 && pen < push, "push {push}: penetration {pen}");
             assert!(tip0.y > tip.y, "the wrist gives way");
         }
     }

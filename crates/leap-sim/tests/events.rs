@@ -5,7 +5,9 @@
 
 use leap_data::{MemorySink, RowSink};
 use leap_hsa::{HsaSpec, Specimen};
-use leap_sim::{record_segment, record_with_events, DamageSchedule, NoProgress, RecordSpec};
+use leap_sim::{
+    record_segment, record_with_events, DamageSchedule, NoProgress, RecordSpec, BURN_RAMP_S,
+};
 
 fn record_events(spec: &RecordSpec, schedule: &str) -> Vec<leap_data::Segment> {
     let schedule = DamageSchedule::parse(schedule).unwrap();
@@ -64,4 +66,56 @@ fn a_burn_ramps_in_and_a_repair_restores_the_label() {
     let labels: Vec<&str> = segs.iter().map(|s| s.damage.as_str()).collect();
     assert_eq!(labels, ["", "VC B1", "VC B1, B C2", "B C2"]);
     assert_eq!(segs[3].t_s[0], 8.0);
+}
+
+#[test]
+fn a_burn_takes_effect_gradually_over_its_ramp() {
+    // The same HSA, hand and sensors with and without a burn at 4 s: the
+    // difference the burn makes, relative to the load, grows over BURN_RAMP_S
+    // (a linear blend of the two lattices' wrenches) and then stays.
+    let spec = RecordSpec::new(HsaSpec::intact(Specimen::Seeded(2)), "ev3", 10.0, 3);
+    let rows = |schedule: &str| {
+        let segs = record_events(&spec, schedule);
+        let mut t = Vec::new();
+        let mut fz = Vec::new();
+        for s in &segs {
+            t.extend_from_slice(&s.t_s);
+            fz.extend(s.wrenches.iter().map(|w| w[2]));
+        }
+        (t, fz)
+    };
+    let (t, cut) = rows("2s: cut VC B1");
+    let (_, burned) = rows("2s: cut VC B1; 4s: burn B C2");
+    let r = BURN_RAMP_S;
+    assert!(
+        4.0 + r + 0.5 < 9.0,
+        "the ramp ({r} s) must end inside the recording"
+    );
+    // RMS of the difference over the RMS of the load, in a time bin
+    let rel = |t0: f64, t1: f64| {
+        let (mut d, mut l) = (0.0, 0.0);
+        for k in 0..t.len() {
+            if t[k] >= t0 && t[k] < t1 {
+                d += (burned[k] - cut[k]).powi(2);
+                l += cut[k].powi(2);
+            }
+        }
+        (d / l).sqrt()
+    };
+    let (before, start, middle, full) = (
+        rel(2.5, 3.8),
+        rel(4.0, 4.0 + r / 6.0),
+        rel(4.0 + r / 3.0, 4.0 + 2.0 * r / 3.0),
+        rel(4.0 + r + 0.5, 10.0),
+    );
+    eprintln!("burn: before {before}, first sixth {start}, middle third {middle}, after {full}");
+    assert!(before < 1e-9, "the burn acted before its time: {before}");
+    assert!(full > 0.01, "the burn barely changed Fz: {full}");
+    // linear blend: about 1/12 of the effect in the ramp's first sixth, 1/2 in
+    // its middle third (generous bounds: the load's shape differs per bin)
+    assert!(start < 0.35 * full, "{start} at the start against {full}");
+    assert!(
+        middle > 0.2 * full && middle < 0.8 * full,
+        "{middle} against {full}"
+    );
 }

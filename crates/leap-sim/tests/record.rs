@@ -56,6 +56,14 @@ fn rows_follow_the_schema_and_the_hand_moves_the_hsa() {
     assert!(span(&fz) > 0.5, "Fz span only {} N", span(&fz));
     assert!(span(&z) > 0.003, "z span only {} m", span(&z));
     assert!(seg.wrenches.iter().flatten().all(|v| v.is_finite()));
+    // and the load follows the motion: pulling the top up (z above its mean)
+    // pulls the base up, pushing it down pushes the base down.
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+    let (mf, mz) = (mean(&fz), mean(&z));
+    let cov: f64 = fz.iter().zip(&z).map(|(f, z)| (f - mf) * (z - mz)).sum();
+    let var = |v: &[f64], m: f64| v.iter().map(|x| (x - m).powi(2)).sum::<f64>();
+    let corr = cov / (var(&fz, mf) * var(&z, mz)).sqrt();
+    assert!(corr > 0.7, "corr(Fz, z) = {corr}");
     // Starts at rest after the tare: near-zero load in the first 0.4 s
     // (sensor noise and drift only), against the newtons of the motion.
     let fz_max = fz.iter().fold(0.0f64, |m, v| m.max(v.abs()));
@@ -205,8 +213,15 @@ fn quasi_static_evaluation_checks_every_pose() {
         "rest wrench {:?}",
         w[0]
     );
-    // Pressing the top down 2 mm: the compressed HSA pushes its base down.
-    assert!(w[1][2] < -0.1, "Fz {}", w[1][2]);
+    // Pressing the top down 2 mm: the compressed HSA pushes its base down, by
+    // no more than the lattice's buckling load nor its linear stiffness allows.
+    let (p_cr, k_zz) = (model.critical_load_n(0.0), model.stiffness_at(0.0)[(2, 2)]);
+    assert!(
+        w[1][2] < -0.1 && -w[1][2] <= p_cr * (1.0 + 1e-9) && -w[1][2] <= 0.002 * k_zz,
+        "Fz {} (buckling load {p_cr} N, linear {} N)",
+        w[1][2],
+        0.002 * k_zz
+    );
     // Quasi-static means relaxed and memoryless: the same pose, the same wrench.
     let again = evaluate_wrenches(&hsa, &[pressed], None).unwrap();
     assert_eq!(again[0], w[1]);

@@ -89,4 +89,13 @@ fn ideal_sensor_traces_the_curved_bank() {
     );
     assert!(trial.outcome.completed(), "{:?}", trial.outcome);
     assert!(trial.contact_fraction > 0.8, "{}", trial.contact_fraction);
+    // In contact the force controller holds about its target, without spikes.
+    let target = spec.controller.target_force_n;
+    let mean = in_contact.iter().sum::<f64>() / in_contact.len() as f64;
+    assert!(
+        (mean - target).abs() < 0.3,
+        "mean force in contact {mean} N"
+    );
+    let max = trial.normal_force_n.iter().cloned().fold(0.0, f64::max);
+    assert!(max < 3.0 * target, "peak force {max} N (target {target} N)");
 }

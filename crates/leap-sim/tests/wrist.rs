@@ -123,8 +123,12 @@ fn pose_dependent_contact_reaches_balance() {
     // A stiff spring floor pushing up on the platform when it goes below a
     // height: the equilibrium must sit on the spring with matching force.
     let wrist = WristModel::build(&damaged_wrist()).unwrap();
-    let rest_z = wrist.mechanism().rest_platform_pose().translation.vector.z;
-    let floor = rest_z - 0.0005;
+    // The floor 0.2 mm above where the 2 N push alone would leave the platform,
+    // so that it must carry part of the push.
+    let free = wrist
+        .equilibrium(&[0.0; 6], &|_| [0.0, 0.0, -2.0, 0.0, 0.0, 0.0], None)
+        .unwrap();
+    let floor = free.t_base_platform.translation.vector.z + 0.0002;
     let k = 2000.0;
     let contact = move |t: &Isometry3<f64>| {
         let pen = (floor - t.translation.vector.z).max(0.0);
@@ -135,6 +139,13 @@ fn pose_dependent_contact_reaches_balance() {
     let applied_fz = k * pen - 2.0;
     let weight = 0.06 * 9.80665;
     assert!((eq.base_wrench[2] - (applied_fz - weight)).abs() < 1e-5);
+    // the floor really carries part of the load (else the balance above is
+    // the free wrist's and says nothing of the contact)
+    assert!(
+        pen > 1e-5 && k * pen < 2.0 + weight,
+        "penetration {pen} m, floor force {} N",
+        k * pen
+    );
 }
 
 #[test]
@@ -238,6 +249,32 @@ fn the_range_of_motion_stops_where_the_wrist_can_no_longer_stand() {
             "axis {k}: simulated stroke {} (rigid {})",
             sim[k],
             rigid[k]
+        );
+    }
+    // Where both ends stand, the compliant wrist goes about as far as the rigid
+    // kinematics says; where an end folds it stops short of it.
+    // The HSAs resist the servos, so the compliant wrist mostly gets less far
+    // than the rigid kinematics (the platform's weight adds a little along z);
+    // where an end folds, it stops short of it. Measured 2026-12-17: 0.70,
+    // 0.76, 1.07, 0.89, 0.89, 0.45 of rigid (y and yaw fold).
+    for k in 0..6 {
+        let [lo, hi] = r.statics_limited[k];
+        let ratio = sim[k] / rigid[k];
+        assert!((0.3..1.2).contains(&ratio), "axis {k}: {ratio} of rigid");
+        if lo || hi {
+            assert!(ratio < 1.0, "axis {k}: folds but reaches {ratio} of rigid");
+        }
+    }
+    // The translations are the paper's measured strokes (15.5, 15, 7.5 mm)
+    // within 20% (simulated 16.8, 16.8, 8.0 mm); the rotations are not (see
+    // docs/wrist-mechanics.md).
+    let paper = leap_mechanism::RangeOfMotion::paper().as_array();
+    for k in 0..3 {
+        assert!(
+            (sim[k] / paper[k] - 1.0).abs() < 0.2,
+            "axis {k}: {} m against the paper's {}",
+            sim[k],
+            paper[k]
         );
     }
     // measured 2026-12-17: the Y- and yaw- ends fold; if none did, this test

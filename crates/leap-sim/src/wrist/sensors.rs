@@ -345,7 +345,12 @@ mod tests {
         }
         let angle = c0.rotation.angle().to_degrees();
         assert!((angle - 0.5).abs() < 1e-6, "rotation error {angle} deg");
-        assert!(c0.translation.vector.norm() > 1e-4, "no offset at all");
+        // undone in the camera's frame it is the stated mounting error
+        let t_bc = m.t_base_camera();
+        let e = t_bc.inverse() * c0 * t_bc;
+        let off = e.translation.vector.norm();
+        assert!((off - 0.5e-3).abs() < 1e-9, "mounting offset {off} m");
+        assert!((e.rotation.angle().to_degrees() - 0.5).abs() < 1e-6);
     }
 
     #[test]
