@@ -1,0 +1,56 @@
+//! Pure pulls along the production model's twisted rest path, answered by the
+//! production model and by the nonlinear reference (docs/twin.md section 11):
+//! where the two agree (an intact or burned lattice at zero twist, the
+//! small-strain limit) and where they part (a vertical cut's tension
+//! stiffening, the rest path's length at large twist).
+
+use leap_hsa::reference::ReferenceSolver;
+use leap_hsa::*;
+
+/// Fz [N] of production and reference at each extension, for one lattice and twist.
+fn pull(damage: &str, twist_deg: f64, ext_mm: &[f64]) -> Vec<(f64, f64)> {
+    let mut s = HsaSpec::intact(Specimen::Ideal);
+    s.damage = DamageState::parse(damage).unwrap();
+    let m = HsaModel::build(&s).unwrap();
+    let mut r = ReferenceSolver::new(&s).unwrap();
+    let rest = m.rest_pose(twist_deg.to_radians(), 0.0);
+    ext_mm
+        .iter()
+        .map(|e| {
+            let mut p = rest;
+            p.translation.vector.z += e * 1e-3;
+            let prod = m.wrench_quasi_static(&p, 0.0)[2];
+            let reference = r
+                .solve(&p, 0.0)
+                .unwrap_or_else(|err| panic!("{damage} at {twist_deg} deg, {e} mm: {err}"))[2];
+            (prod, reference)
+        })
+        .collect()
+}
+
+#[test]
+#[ignore = "slow: 54 reference solves (about 18 s in the test profile)"]
+fn pulls_along_the_rest_path_production_against_reference() {
+    let ext = [0.0, 0.5, 1.0, 2.0, 4.0, 6.0];
+    for damage in ["", "VC B6", "B C0"] {
+        for twist in [0.0, 90.0, 180.0] {
+            let f = pull(damage, twist, &ext);
+            let row: Vec<String> = ext
+                .iter()
+                .zip(&f)
+                .map(|(e, (p, r))| format!("{e} mm {p:.3}/{r:.3}"))
+                .collect();
+            println!(
+                "{damage:6} {twist:5.0} deg (production/reference N): {}",
+                row.join(", ")
+            );
+            // The small-strain limit: untwisted and uncut, a pull is linear and
+            // both models give the same force to 1%.
+            if twist == 0.0 && !damage.starts_with("VC") {
+                for (e, (p, r)) in ext.iter().zip(&f).skip(1) {
+                    assert!((p / r - 1.0).abs() < 0.01, "{damage} {e} mm: {p} vs {r}");
+                }
+            }
+        }
+    }
+}
