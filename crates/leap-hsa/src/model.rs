@@ -43,6 +43,12 @@
 //!   360 deg, where the struts' own modes come first. The shortening past the
 //!   cap goes into the buckling mode: it is taken out of the deviation, so
 //!   the rows coupled to the axial one (the twist torque) saturate with it.
+//! * Tension stiffening: the axial row of a pulled lattice gains the
+//!   second-order term `k c e^2 / 2`, `c` the growth of the axial stiffness
+//!   with the load from the same eigenproblem's stress stiffness (first-order
+//!   perturbation, no fitted factor). Intact lattices barely stiffen (0.06%
+//!   per mm); a vertical cut's free members turn into line with the load,
+//!   6% per mm untwisted, 13-19% at 90-180 deg of twist.
 //! * The axial load on the bending: the load acts along the column's current
 //!   chord, so a pulled HSA pulls its top back toward the axis like a taut
 //!   string and a compressed one pushes it away (P-delta). The exact
@@ -123,6 +129,8 @@ struct Row {
     /// (the integral of the holding torque over twist).
     path_energy: f64,
     p_cr: f64,
+    /// dk_zz/dP in tension [1/m] (see [`GridPoint::axial_stiffening_per_m`]).
+    stiffening: f64,
 }
 
 /// A built HSA model of one spec. Cheap to query, built once.
@@ -155,6 +163,9 @@ pub struct GridPoint {
     /// (geometric-stiffness eigenproblem, interpolated between every
     /// [`BUCKLING_STEP_DEG`]).
     pub p_cr: f64,
+    /// Growth of the axial stiffness with the axial tension, dk/dP [1/m],
+    /// from the same eigenproblem's stress stiffness (same interpolation).
+    pub axial_stiffening_per_m: f64,
 }
 
 /// Viscoelastic memory of one HSA (Prony internal states). The states hold
@@ -368,22 +379,25 @@ impl HsaModel {
                 mechanism,
                 path_stiffness,
                 p_cr: f64::NAN,
+                axial_stiffening_per_m: f64::NAN,
             });
         }
         // the buckling load from the lattice's own eigenproblem, every
         // BUCKLING_STEP_DEG (it varies slowly with twist), interpolated between
         let every = (BUCKLING_STEP_DEG / GRID_STEP_DEG).round() as usize;
-        let coarse: Vec<f64> = grid
+        let coarse: Vec<reference::buckling::Buckling> = grid
             .iter()
             .step_by(every)
             .map(|g| {
                 let lat = lattice::build_lattice(spec, &dev, g.twist_rad * hand, params);
                 reference::buckling::buckling_of_lattice(&lat, &spec.damage.to_string())
-                    .map(|b| b.critical_load_n)
             })
             .collect::<Result<_, _>>()?;
+        let coarse_pcr: Vec<f64> = coarse.iter().map(|b| b.critical_load_n).collect();
+        let coarse_stiff: Vec<f64> = coarse.iter().map(|b| b.axial_stiffening_per_m).collect();
         for (i, g) in grid.iter_mut().enumerate() {
-            g.p_cr = catmull(&coarse, i as f64 / every as f64);
+            g.p_cr = catmull(&coarse_pcr, i as f64 / every as f64);
+            g.axial_stiffening_per_m = catmull(&coarse_stiff, i as f64 / every as f64);
         }
         let theta0 = grid[0].twist_rad;
         let gstep = GRID_STEP_DEG.to_radians();
@@ -398,6 +412,7 @@ impl HsaModel {
             .collect();
         let kp = col(&|g: &GridPoint| g.path_stiffness);
         let pcr = col(&|g: &GridPoint| g.p_cr);
+        let stiff = col(&|g: &GridPoint| g.axial_stiffening_per_m);
         let at = |vals: &[f64], theta: f64| catmull(vals, (theta - theta0) / gstep);
         // integrand samples on the fine table (plus midpoints for Simpson)
         let mut rows = Vec::with_capacity(n_rows);
@@ -411,6 +426,7 @@ impl HsaModel {
                 hold_torque: 0.0,
                 path_energy: 0.0,
                 p_cr: at(&pcr, theta).max(1e-6),
+                stiffening: at(&stiff, theta).max(0.0),
             });
         }
         // integrate the mechanism direction and path stiffness from twist 0
@@ -521,6 +537,7 @@ impl HsaModel {
             hold_torque: a.hold_torque + t * (b.hold_torque - a.hold_torque),
             path_energy: a.path_energy + t * (b.path_energy - a.path_energy),
             p_cr: a.p_cr + t * (b.p_cr - a.p_cr),
+            stiffening: a.stiffening + t * (b.stiffening - a.stiffening),
         }
     }
 
@@ -777,6 +794,18 @@ impl HsaModel {
         } else {
             axial
         };
+        // In tension the lattice stiffens with its own member forces: the
+        // second-order term of the pull, `P = k e (1 + c e / 2)` with
+        // `c = dk/dP` of the eigenproblem's stress stiffness (so `dk/de = c k`
+        // at rest), `e = P_lin / k_zz`. Read off the reference
+        // (docs/twin.md section 12): a vertical cut's pull stiffens by a third
+        // over 6 mm where an intact lattice's stays linear. Only the axial row
+        // takes it: the stress stiffness of the coupled rows is not modelled.
+        let tension = if axial > 0.0 {
+            axial * (1.0 + 0.5 * row.stiffening * axial / row.k[(2, 2)])
+        } else {
+            axial
+        };
         // Past the cap the extra shortening goes into the buckling mode, not
         // into axial strain of the lattice: it is taken out of the deviation,
         // so that every row coupled to the axial one (the twist torque above
@@ -784,6 +813,8 @@ impl HsaModel {
         let mut d = *delta;
         d[2] += (axial_eff - axial) / row.k[(2, 2)];
         let mut out = row.k * d;
+        out[2] += tension - axial;
+        let axial_eff = if axial > 0.0 { tension } else { axial_eff };
         // The axial load P (tension > 0) acts on the column's bending along
         // its current chord: exact beam-column increments
         // ([`crate::beam_column`]) on where the top is relative to the base

@@ -45,12 +45,56 @@ fn pulls_along_the_rest_path_production_against_reference() {
                 row.join(", ")
             );
             // The small-strain limit: untwisted and uncut, a pull is linear and
-            // both models give the same force to 1%.
-            if twist == 0.0 && !damage.starts_with("VC") {
+            // both models give the same force to 1%. Cut, the production
+            // model's tension stiffening keeps it within 5% untwisted (it was
+            // 19% short at 6 mm without it).
+            if twist == 0.0 {
+                let tol = if damage.starts_with("VC") { 0.05 } else { 0.01 };
                 for (e, (p, r)) in ext.iter().zip(&f).skip(1) {
-                    assert!((p / r - 1.0).abs() < 0.01, "{damage} {e} mm: {p} vs {r}");
+                    assert!((p / r - 1.0).abs() < tol, "{damage} {e} mm: {p} vs {r}");
                 }
             }
         }
     }
+}
+
+/// A vertical cut leaves members free to turn into line with a pull, so the
+/// cut lattice stiffens as it is pulled and the intact one does not: the
+/// production model's secant stiffness rises by the reference's measure
+/// (docs/twin.md section 12) and its force at 4 mm stays within 5% of the
+/// reference's (a linear model is 14% short there).
+#[test]
+fn a_pulled_cut_lattice_stiffens_as_the_reference_does() {
+    let cut = pull("VC B6", 0.0, &[0.5, 4.0]);
+    let (p05, r05) = cut[0];
+    let (p4, r4) = cut[1];
+    assert!(
+        (p4 / r4 - 1.0).abs() < 0.05,
+        "VC B6 at 4 mm: {p4} N vs reference {r4} N"
+    );
+    let prod_rise = (p4 / 4.0) / (p05 / 0.5);
+    let ref_rise = (r4 / 4.0) / (r05 / 0.5);
+    assert!(
+        ref_rise > 1.1,
+        "the reference's cut lattice stiffens: {ref_rise}"
+    );
+    assert!(
+        prod_rise > 1.0 + 0.5 * (ref_rise - 1.0),
+        "production secant rise {prod_rise} against the reference's {ref_rise}"
+    );
+    // an intact lattice stays linear in both
+    let mut s = HsaSpec::intact(Specimen::Ideal);
+    s.damage = DamageState::parse("").unwrap();
+    let m = HsaModel::build(&s).unwrap();
+    let rest = m.rest_pose(0.0, 0.0);
+    let f = |e: f64| {
+        let mut p = rest;
+        p.translation.vector.z += e * 1e-3;
+        m.wrench_quasi_static(&p, 0.0)[2] / e
+    };
+    let intact_rise = f(4.0) / f(0.5);
+    assert!(
+        (intact_rise - 1.0).abs() < 0.01,
+        "intact secant rise {intact_rise}"
+    );
 }

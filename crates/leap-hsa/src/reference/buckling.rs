@@ -33,6 +33,13 @@ pub struct Buckling {
     /// Largest translation of the mode at each height, as the fraction of
     /// the height where it peaks (0 base, 1 top).
     pub mode_peak_height: f64,
+    /// How fast the axial stiffness grows with the axial tension, `dk/dP`
+    /// [1/m]: the same stress stiffness, contracted with the unit solution's
+    /// own displacement field (first-order perturbation of the condensed
+    /// axial stiffness; a pull turns the members a cut left free into line
+    /// with the load). Near zero for an intact lattice, several percent per
+    /// millimetre for a cut one.
+    pub axial_stiffening_per_m: f64,
 }
 
 impl ReferenceSolver {
@@ -58,6 +65,10 @@ pub(crate) struct Eigenproblem {
     pub ks: ProfileMatrix,
     /// Compressive axial load of the unit compression [N per m].
     pub p1: f64,
+    /// `u^T K_sigma u` over every element DOF (the top's prescribed ones
+    /// included) for the unit compression's own displacement `u` [N/m]: the
+    /// change of its axial stiffness per unit load factor.
+    pub axial_stress_stiffness: f64,
 }
 
 impl Eigenproblem {
@@ -118,6 +129,7 @@ impl Eigenproblem {
             }
         };
         let mut ks = ProfileMatrix::new(st.profile.clone());
+        let mut axial_stress_stiffness = 0.0;
         for el in &st.elements {
             let es = EndState {
                 xa: rest.x[el.a],
@@ -132,6 +144,7 @@ impl Eigenproblem {
             let (_, kl) = el.local_law(&nalgebra::SVector::<f64, 7>::zeros());
             let fl = kl * d;
             let kg = el.geometric_stiffness(&es, &fl);
+            axial_stress_stiffness += ue.dot(&(kg * ue));
             for (bi, na) in [el.a, el.b].into_iter().enumerate() {
                 let NodeKind::Free(ra) = st.kind[na] else {
                     continue;
@@ -156,6 +169,7 @@ impl Eigenproblem {
             k0_factor,
             ks,
             p1,
+            axial_stress_stiffness,
         })
     }
 
@@ -252,13 +266,13 @@ impl Eigenproblem {
 fn buckling_of(st: &Structure, err: impl Fn(String) -> HsaError) -> Result<Buckling, HsaError> {
     let problem = Eigenproblem::at_rest(st, &err)?;
     let (mu, phi) = problem.weakest_mode().map_err(&err)?;
-    finish(st, problem.p1, mu, &phi, &err)
+    finish(st, &problem, mu, &phi, &err)
 }
 
 /// The load and the shape of the mode from `mu` and its eigenvector.
 pub(crate) fn finish(
     st: &Structure,
-    p1: f64,
+    problem: &Eigenproblem,
     mu: f64,
     phi: &[f64],
     err: &impl Fn(String) -> HsaError,
@@ -280,10 +294,19 @@ pub(crate) fn finish(
             }
         }
     }
+    // the unit solution compresses: its member forces stiffen under the
+    // opposite sign, so a tension P raises k by -(u^T K_sigma u / p1) P
+    let axial_stiffening_per_m = -problem.axial_stress_stiffness / problem.p1;
+    if !axial_stiffening_per_m.is_finite() {
+        return Err(err(format!(
+            "the axial stress stiffness is {axial_stiffening_per_m}"
+        )));
+    }
     Ok(Buckling {
-        critical_load_n: lambda * p1,
+        critical_load_n: lambda * problem.p1,
         critical_shortening_m: lambda,
         mode_peak_height: z_best / st.top_master.z,
+        axial_stiffening_per_m,
     })
 }
 
@@ -322,7 +345,7 @@ pub(crate) fn buckling_dense_of(st: &Structure) -> Result<Buckling, HsaError> {
                 }
             });
     let phi = linv.transpose() * eig.eigenvectors.column(imax);
-    finish(st, p.p1, mu, phi.as_slice(), &err)
+    finish(st, &p, mu, phi.as_slice(), &err)
 }
 
 /// Buckling of a lattice at rest, top clamped (the production model's
