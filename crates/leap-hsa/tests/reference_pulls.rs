@@ -83,9 +83,7 @@ fn a_pulled_cut_lattice_stiffens_as_the_reference_does() {
         "production secant rise {prod_rise} against the reference's {ref_rise}"
     );
     // an intact lattice stays linear in both
-    let mut s = HsaSpec::intact(Specimen::Ideal);
-    s.damage = DamageState::parse("").unwrap();
-    let m = HsaModel::build(&s).unwrap();
+    let m = HsaModel::build(&HsaSpec::intact(Specimen::Ideal)).unwrap();
     let rest = m.rest_pose(0.0, 0.0);
     let f = |e: f64| {
         let mut p = rest;
