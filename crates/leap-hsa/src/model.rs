@@ -129,8 +129,8 @@ struct Row {
     /// (the integral of the holding torque over twist).
     path_energy: f64,
     p_cr: f64,
-    /// dk_zz/dP in tension [1/m] (see [`GridPoint::axial_stiffening_per_m`]).
-    stiffening: f64,
+    /// dK/dP in tension (see [`GridPoint::pull_stiffening_per_n`]).
+    pull_stiffening: Matrix6<f64>,
 }
 
 /// A built HSA model of one spec. Cheap to query, built once.
@@ -163,9 +163,10 @@ pub struct GridPoint {
     /// (geometric-stiffness eigenproblem, interpolated between every
     /// [`BUCKLING_STEP_DEG`]).
     pub p_cr: f64,
-    /// Growth of the axial stiffness with the axial tension, dk/dP [1/m],
-    /// from the same eigenproblem's stress stiffness (same interpolation).
-    pub axial_stiffening_per_m: f64,
+    /// Growth of the condensed stiffness with the axial tension, dK/dP [K's
+    /// units per N]: the reference's secant between the tangent at rest and at
+    /// a 3 mm pull ([`reference::pull`]), interpolated like the buckling load.
+    pub pull_stiffening_per_n: Matrix6<f64>,
 }
 
 /// Viscoelastic memory of one HSA (Prony internal states). The states hold
@@ -379,7 +380,7 @@ impl HsaModel {
                 mechanism,
                 path_stiffness,
                 p_cr: f64::NAN,
-                axial_stiffening_per_m: f64::NAN,
+                pull_stiffening_per_n: Matrix6::repeat(f64::NAN),
             });
         }
         // the buckling load from the lattice's own eigenproblem, every
@@ -394,10 +395,19 @@ impl HsaModel {
             })
             .collect::<Result<_, _>>()?;
         let coarse_pcr: Vec<f64> = coarse.iter().map(|b| b.critical_load_n).collect();
-        let coarse_stiff: Vec<f64> = coarse.iter().map(|b| b.axial_stiffening_per_m).collect();
+        let coarse_stiff_k: Vec<Vec<f64>> = (0..36)
+            .map(|e| {
+                coarse
+                    .iter()
+                    .map(|b| b.pull_stiffening_per_n[(e / 6, e % 6)])
+                    .collect()
+            })
+            .collect();
         for (i, g) in grid.iter_mut().enumerate() {
             g.p_cr = catmull(&coarse_pcr, i as f64 / every as f64);
-            g.axial_stiffening_per_m = catmull(&coarse_stiff, i as f64 / every as f64);
+            g.pull_stiffening_per_n = Matrix6::from_fn(|r, c| {
+                catmull(&coarse_stiff_k[r * 6 + c], i as f64 / every as f64)
+            });
         }
         let theta0 = grid[0].twist_rad;
         let gstep = GRID_STEP_DEG.to_radians();
@@ -412,7 +422,9 @@ impl HsaModel {
             .collect();
         let kp = col(&|g: &GridPoint| g.path_stiffness);
         let pcr = col(&|g: &GridPoint| g.p_cr);
-        let stiff = col(&|g: &GridPoint| g.axial_stiffening_per_m);
+        let skcols: Vec<Vec<f64>> = (0..36)
+            .map(|e| col(&|g: &GridPoint| g.pull_stiffening_per_n[(e / 6, e % 6)]))
+            .collect();
         let at = |vals: &[f64], theta: f64| catmull(vals, (theta - theta0) / gstep);
         // integrand samples on the fine table (plus midpoints for Simpson)
         let mut rows = Vec::with_capacity(n_rows);
@@ -426,7 +438,10 @@ impl HsaModel {
                 hold_torque: 0.0,
                 path_energy: 0.0,
                 p_cr: at(&pcr, theta).max(1e-6),
-                stiffening: at(&stiff, theta).max(0.0),
+                pull_stiffening: {
+                    let sk = Matrix6::from_fn(|r, c| at(&skcols[r * 6 + c], theta));
+                    0.5 * (sk + sk.transpose())
+                },
             });
         }
         // integrate the mechanism direction and path stiffness from twist 0
@@ -537,7 +552,7 @@ impl HsaModel {
             hold_torque: a.hold_torque + t * (b.hold_torque - a.hold_torque),
             path_energy: a.path_energy + t * (b.path_energy - a.path_energy),
             p_cr: a.p_cr + t * (b.p_cr - a.p_cr),
-            stiffening: a.stiffening + t * (b.stiffening - a.stiffening),
+            pull_stiffening: a.pull_stiffening + (b.pull_stiffening - a.pull_stiffening) * t,
         }
     }
 
@@ -794,18 +809,6 @@ impl HsaModel {
         } else {
             axial
         };
-        // In tension the lattice stiffens with its own member forces: the
-        // second-order term of the pull, `P = k e (1 + c e / 2)` with
-        // `c = dk/dP` of the eigenproblem's stress stiffness (so `dk/de = c k`
-        // at rest), `e = P_lin / k_zz`. Read off the reference
-        // (docs/twin.md section 12): a vertical cut's pull stiffens by a third
-        // over 6 mm where an intact lattice's stays linear. Only the axial row
-        // takes it: the stress stiffness of the coupled rows is not modelled.
-        let tension = if axial > 0.0 {
-            axial * (1.0 + 0.5 * row.stiffening * axial / row.k[(2, 2)])
-        } else {
-            axial
-        };
         // Past the cap the extra shortening goes into the buckling mode, not
         // into axial strain of the lattice: it is taken out of the deviation,
         // so that every row coupled to the axial one (the twist torque above
@@ -813,7 +816,21 @@ impl HsaModel {
         let mut d = *delta;
         d[2] += (axial_eff - axial) / row.k[(2, 2)];
         let mut out = row.k * d;
-        out[2] += tension - axial;
+        // In tension the pull changes the lattice itself (the struts turn into
+        // line with it, a cut's free members first): the second-order term
+        // `w = K d + (P / 2) (dK/dP) d` of the axial and twist rows, with
+        // `dK/dP` the reference's own secant between rest and a 3 mm pull
+        // (docs/twin.md section 13). The bending rows' change with the load
+        // is the beam-column's below.
+        let tension = if axial > 0.0 {
+            let s = &row.pull_stiffening;
+            out[5] += 0.5 * axial * (s[(5, 2)] * d[2] + s[(5, 5)] * d[5]);
+            let extra = 0.5 * axial * (s[(2, 2)] * d[2] + s[(2, 5)] * d[5]);
+            out[2] += extra;
+            axial + extra
+        } else {
+            axial
+        };
         let axial_eff = if axial > 0.0 { tension } else { axial_eff };
         // The axial load P (tension > 0) acts on the column's bending along
         // its current chord: exact beam-column increments

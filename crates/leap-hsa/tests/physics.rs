@@ -553,9 +553,13 @@ fn compression_softens_and_saturates() {
     assert!((-deep / p_cr - 1.0).abs() < 0.01, "{deep} vs {p_cr}");
     assert!((deeper / deep - 1.0).abs() < 1e-3, "{deeper} vs {deep}");
     // tension keeps its linear stiffness to first order (an intact
-    // lattice's stress stiffening is 0.06% per mm: docs/twin.md section 12)
+    // lattice's axial stiffness changes by 0.2% per mm of pull untwisted:
+    // docs/twin.md section 13)
     let t = fz(1e-4) / (1e-4 * m.stiffness_at(0.0)[(2, 2)]) - 1.0;
-    assert!((0.0..1e-4).contains(&t), "tension secant off linear by {t}");
+    assert!(
+        t.abs() < 1e-4 && t != 0.0,
+        "tension secant off linear by {t}"
+    );
 }
 
 #[test]

@@ -9,6 +9,11 @@ use leap_hsa::*;
 
 /// Fz [N] of production and reference at each extension, for one lattice and twist.
 fn pull(damage: &str, twist_deg: f64, ext_mm: &[f64]) -> Vec<(f64, f64)> {
+    pull_component(damage, twist_deg, ext_mm, 2)
+}
+
+/// Wrench component `c` of production and reference at each extension.
+fn pull_component(damage: &str, twist_deg: f64, ext_mm: &[f64], c: usize) -> Vec<(f64, f64)> {
     let mut s = HsaSpec::intact(Specimen::Ideal);
     s.damage = DamageState::parse(damage).unwrap();
     let m = HsaModel::build(&s).unwrap();
@@ -19,10 +24,10 @@ fn pull(damage: &str, twist_deg: f64, ext_mm: &[f64]) -> Vec<(f64, f64)> {
         .map(|e| {
             let mut p = rest;
             p.translation.vector.z += e * 1e-3;
-            let prod = m.wrench_quasi_static(&p, 0.0)[2];
+            let prod = m.wrench_quasi_static(&p, 0.0)[c];
             let reference = r
                 .solve(&p, 0.0)
-                .unwrap_or_else(|err| panic!("{damage} at {twist_deg} deg, {e} mm: {err}"))[2];
+                .unwrap_or_else(|err| panic!("{damage} at {twist_deg} deg, {e} mm: {err}"))[c];
             (prod, reference)
         })
         .collect()
@@ -61,8 +66,8 @@ fn pulls_along_the_rest_path_production_against_reference() {
 /// A vertical cut leaves members free to turn into line with a pull, so the
 /// cut lattice stiffens as it is pulled and the intact one does not: the
 /// production model's secant stiffness rises by the reference's measure
-/// (docs/twin.md section 12) and its force at 4 mm stays within 5% of the
-/// reference's (a linear model is 14% short there).
+/// (docs/twin.md sections 12 and 13) and its force at 4 mm stays within 5%
+/// of the reference's (a linear model is 14% short there).
 #[test]
 fn a_pulled_cut_lattice_stiffens_as_the_reference_does() {
     let cut = pull("VC B6", 0.0, &[0.5, 4.0]);
@@ -95,4 +100,25 @@ fn a_pulled_cut_lattice_stiffens_as_the_reference_does() {
         (intact_rise - 1.0).abs() < 0.01,
         "intact secant rise {intact_rise}"
     );
+}
+
+/// A pull straightens the helices, so the torque a pulled lattice exerts
+/// about its axis grows more slowly than the pull (the reference's intact
+/// lattice gives 21.4 mN m at 4 mm untwisted where a linear coupling gives
+/// 27.1): the production model's torque follows the reference within 4% at
+/// 4 and 6 mm, intact and cut, untwisted and at 90 deg (docs/twin.md
+/// section 13; the linear coupling is 9-46% over).
+#[test]
+fn a_pulled_lattice_twists_its_top_as_the_reference_does() {
+    for (damage, twist) in [("", 0.0), ("", 90.0), ("VC B6", 0.0)] {
+        for (e, (p, r)) in [4.0, 6.0]
+            .iter()
+            .zip(pull_component(damage, twist, &[4.0, 6.0], 5))
+        {
+            assert!(
+                (p / r - 1.0).abs() < 0.04,
+                "{damage:?} at {twist} deg, {e} mm: tz {p} N m vs reference {r} N m"
+            );
+        }
+    }
 }

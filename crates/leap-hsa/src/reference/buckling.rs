@@ -12,11 +12,12 @@
 //! (profile) tangents, cheap enough for the production model to take its
 //! buckling load from here at every lattice it builds.
 
-use nalgebra::{DMatrix, Vector6};
+use nalgebra::{DMatrix, Matrix6, Vector6};
 
 use super::corotational::{EndState, Vector12};
 use super::newton;
 use super::profile::ProfileMatrix;
+use super::pull;
 use super::structure::{NodeKind, Structure, StructureOptions};
 use super::ReferenceSolver;
 use crate::frame;
@@ -33,13 +34,11 @@ pub struct Buckling {
     /// Largest translation of the mode at each height, as the fraction of
     /// the height where it peaks (0 base, 1 top).
     pub mode_peak_height: f64,
-    /// How fast the axial stiffness grows with the axial tension, `dk/dP`
-    /// [1/m]: the same stress stiffness, contracted with the unit solution's
-    /// own displacement field (first-order perturbation of the condensed
-    /// axial stiffness; a pull turns the members a cut left free into line
-    /// with the load). Near zero for an intact lattice, several percent per
-    /// millimetre for a cut one.
-    pub axial_stiffening_per_m: f64,
+    /// The condensed stiffness's growth with the axial tension, `dK/dP`
+    /// [K's units per N]: the secant of the tangent between rest and a pull
+    /// of [`pull::PULL_M`] (the reference's own nonlinear equilibrium there),
+    /// per newton of the pull's linear axial load.
+    pub pull_stiffening_per_n: Matrix6<f64>,
 }
 
 impl ReferenceSolver {
@@ -65,10 +64,11 @@ pub(crate) struct Eigenproblem {
     pub ks: ProfileMatrix,
     /// Compressive axial load of the unit compression [N per m].
     pub p1: f64,
-    /// `u^T K_sigma u` over every element DOF (the top's prescribed ones
-    /// included) for the unit compression's own displacement `u` [N/m]: the
-    /// change of its axial stiffness per unit load factor.
-    pub axial_stress_stiffness: f64,
+    /// Free DOF of the linear solution for a unit pull of the top (its
+    /// other DOF held): the first guess of [`pull::secant_rate`].
+    pub axial_unit: Vec<f64>,
+    /// Condensed stiffness of the top master at rest.
+    pub k_rest: Matrix6<f64>,
 }
 
 impl Eigenproblem {
@@ -129,7 +129,6 @@ impl Eigenproblem {
             }
         };
         let mut ks = ProfileMatrix::new(st.profile.clone());
-        let mut axial_stress_stiffness = 0.0;
         for el in &st.elements {
             let es = EndState {
                 xa: rest.x[el.a],
@@ -144,7 +143,6 @@ impl Eigenproblem {
             let (_, kl) = el.local_law(&nalgebra::SVector::<f64, 7>::zeros());
             let fl = kl * d;
             let kg = el.geometric_stiffness(&es, &fl);
-            axial_stress_stiffness += ue.dot(&(kg * ue));
             for (bi, na) in [el.a, el.b].into_iter().enumerate() {
                 let NodeKind::Free(ra) = st.kind[na] else {
                     continue;
@@ -164,12 +162,14 @@ impl Eigenproblem {
                 }
             }
         }
+        let k_rest = pull::condense(&full, &k0_factor, n);
         Ok(Eigenproblem {
             k0,
             k0_factor,
             ks,
             p1,
-            axial_stress_stiffness,
+            axial_unit: ui.iter().map(|v| -v).collect(),
+            k_rest,
         })
     }
 
@@ -283,6 +283,8 @@ pub(crate) fn finish(
         ));
     }
     let lambda = 1.0 / mu;
+    let pull_stiffening_per_n =
+        pull::secant_rate(st, &problem.axial_unit, &problem.k_rest).map_err(err)? / problem.p1;
     // where the mode's translations peak
     let (mut best, mut z_best) = (0.0, 0.0);
     for (i, k) in st.kind.iter().enumerate() {
@@ -294,19 +296,11 @@ pub(crate) fn finish(
             }
         }
     }
-    // the unit solution compresses: its member forces stiffen under the
-    // opposite sign, so a tension P raises k by -(u^T K_sigma u / p1) P
-    let axial_stiffening_per_m = -problem.axial_stress_stiffness / problem.p1;
-    if !axial_stiffening_per_m.is_finite() {
-        return Err(err(format!(
-            "the axial stress stiffness is {axial_stiffening_per_m}"
-        )));
-    }
     Ok(Buckling {
         critical_load_n: lambda * problem.p1,
         critical_shortening_m: lambda,
         mode_peak_height: z_best / st.top_master.z,
-        axial_stiffening_per_m,
+        pull_stiffening_per_n,
     })
 }
 

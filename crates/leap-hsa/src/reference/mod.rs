@@ -27,6 +27,7 @@ pub mod buckling;
 pub mod corotational;
 pub mod newton;
 pub mod profile;
+pub mod pull;
 pub mod structure;
 
 use nalgebra::{Isometry3, Matrix6, UnitQuaternion, Vector3, Vector6};

@@ -227,7 +227,7 @@ fn residual_norm(st: &Structure, r: &[f64], opts: &NewtonOptions) -> f64 {
 }
 
 /// Newton iterations at fixed boundary; the number of iterations on success.
-fn newton(
+pub(crate) fn newton(
     st: &Structure,
     s: &mut State,
     opts: &NewtonOptions,
