@@ -81,14 +81,7 @@ impl Eigenproblem {
         let full = newton::assemble(st, &rest, true, true)
             .tangent
             .expect("asked for");
-        // the free block of the tangent with the master (the costly part is
-        // the assembly; the master's rows only follow the free ones)
-        let mut k0 = ProfileMatrix::new(st.profile.clone());
-        for (i, &first) in st.profile.iter().enumerate() {
-            for j in first..=i {
-                k0.add(i, j, full.get(i, j));
-            }
-        }
+        let k0 = pull::free_block(st, &full);
         let mut k0_factor = k0.clone();
         match k0_factor.factor() {
             Ok(0) => {}

@@ -151,30 +151,8 @@ impl ReferenceSolver {
     /// base axes, DOF order [ux, uy, uz, wx, wy, wz] (what frame.rs condenses).
     pub fn condensed_stiffness_at_rest(&self) -> Result<Matrix6<f64>, HsaError> {
         let st = &self.structure;
-        let rest = st.rest_state();
-        let full = newton::assemble(st, &rest, true, true)
-            .tangent
-            .expect("asked for");
-        let mut kii = newton::assemble(st, &rest, true, false)
-            .tangent
-            .expect("asked for");
-        kii.factor().map_err(|z| {
-            self.error(format!(
-                "the rest tangent is singular (pivot {} = {:e})",
-                z.row, z.value
-            ))
-        })?;
-        let n = st.n_free;
-        let mut s = Matrix6::from_fn(|r, c| full.get(n + r, n + c));
-        for c in 0..6 {
-            let mut x: Vec<f64> = (0..n).map(|i| full.get(i, n + c)).collect();
-            kii.solve(&mut x);
-            for r in 0..6 {
-                let kmi_x: f64 = (0..n).map(|i| full.get(n + r, i) * x[i]).sum();
-                s[(r, c)] -= kmi_x;
-            }
-        }
-        Ok(0.5 * (s + s.transpose()))
+        pull::condensed_tangent(st, &st.rest_state())
+            .map_err(|e| self.error(format!("the rest state's condensed stiffness: {e}")))
     }
 }
 

@@ -42,18 +42,26 @@ pub fn condense(full: &ProfileMatrix, free_factor: &ProfileMatrix, n_free: usize
     0.5 * (k + k.transpose())
 }
 
-/// Condensed tangent at state `s` (one assembly with the master; its free
-/// block factorised).
-pub fn condensed_tangent(st: &Structure, s: &State) -> Result<Matrix6<f64>, String> {
-    let full = newton::assemble(st, s, true, true)
-        .tangent
-        .expect("asked for");
+/// The free DOF's block of a tangent assembled with the master (the
+/// costly part is the assembly; the master's rows only follow the free ones,
+/// so one assembly serves both).
+pub(crate) fn free_block(st: &Structure, full: &ProfileMatrix) -> ProfileMatrix {
     let mut kii = ProfileMatrix::new(st.profile.clone());
     for (i, &first) in st.profile.iter().enumerate() {
         for j in first..=i {
             kii.add(i, j, full.get(i, j));
         }
     }
+    kii
+}
+
+/// Condensed tangent at state `s` (one assembly with the master; its free
+/// block factorised).
+pub fn condensed_tangent(st: &Structure, s: &State) -> Result<Matrix6<f64>, String> {
+    let full = newton::assemble(st, s, true, true)
+        .tangent
+        .expect("asked for");
+    let mut kii = free_block(st, &full);
     kii.factor()
         .map_err(|z| format!("singular tangent (pivot {} = {:e})", z.row, z.value))?;
     Ok(condense(&full, &kii, st.n_free))
@@ -104,5 +112,14 @@ pub fn secant_rate(
             )
         })?;
     }
-    Ok((condensed_tangent(st, &s)? - k_rest) / PULL_M)
+    let rate = (condensed_tangent(st, &s)? - k_rest) / PULL_M;
+    // a NaN here would reach every pulled pose's wrench silently
+    if rate.iter().all(|v| v.is_finite()) {
+        Ok(rate)
+    } else {
+        Err(format!(
+            "the tangent at the {:.0} mm pull is not finite",
+            PULL_M * 1e3
+        ))
+    }
 }
