@@ -43,12 +43,15 @@
 //!   360 deg, where the struts' own modes come first. The shortening past the
 //!   cap goes into the buckling mode: it is taken out of the deviation, so
 //!   the rows coupled to the axial one (the twist torque) saturate with it.
-//! * Tension stiffening: the axial row of a pulled lattice gains the
-//!   second-order term `k c e^2 / 2`, `c` the growth of the axial stiffness
-//!   with the load from the same eigenproblem's stress stiffness (first-order
-//!   perturbation, no fitted factor). Intact lattices barely stiffen (0.06%
-//!   per mm); a vertical cut's free members turn into line with the load,
-//!   6% per mm untwisted, 13-19% at 90-180 deg of twist.
+//!   As the mode grows, the load and the torque fall along the line to the
+//!   reference's own buckled equilibrium at 6 mm
+//!   ([`crate::reference::post_buckling`], at the eigenproblem's twists).
+//! * Tension stiffening: the axial and twist rows of a pulled lattice gain
+//!   the second-order term `(P / 2) (dK/dP) d`, `dK/dP` the secant of the
+//!   reference's own condensed tangent between rest and a 3 mm pull
+//!   ([`crate::reference::pull`]; no fitted factor): a pull straightens the
+//!   helices (the torque grows more slowly than the pull) and turns a cut's
+//!   free members into line with the load (docs/twin.md section 13).
 //! * The axial load on the bending: the load acts along the column's current
 //!   chord, so a pulled HSA pulls its top back toward the axis like a taut
 //!   string and a compressed one pushes it away (P-delta). The exact
@@ -89,6 +92,7 @@ use crate::frame;
 use crate::lattice::{self, Deviations, Params};
 use crate::reference;
 use crate::spec::{HsaError, HsaSpec};
+use rayon::prelude::*;
 
 /// Spacing of the rebuilt lattice geometries along the twist path [deg].
 pub const GRID_STEP_DEG: f64 = 30.0;
@@ -102,6 +106,13 @@ pub const PRONY_TAU_S: [f64; 3] = [0.3, 3.0, 30.0];
 pub const PRONY_FRACTION: [f64; 3] = [0.12, 0.10, 0.10];
 /// Compressive load (fraction of P_cr) where softening starts.
 const BUCKLE_ONSET: f64 = 0.6;
+/// Shortening taken into the buckling mode over which the load and torque
+/// follow the line to the reference's buckled point [m], about 8.5 mm of
+/// shortening: the depth the line was checked against the reference to (8
+/// mm, docs/twin.md section 15), and a little more; deeper they are held (a
+/// line carried to tens of mm would turn the torque's sign, which nothing
+/// here has checked).
+const POST_BUCKLING_RANGE_M: f64 = 8.0e-3;
 /// Twist spacing of the buckling eigenproblems [deg] (a multiple of
 /// [`GRID_STEP_DEG`] that divides the grid's span; the load changes by about
 /// 10% per 90 deg, and each eigenproblem costs about 15 ms).
@@ -131,6 +142,8 @@ struct Row {
     p_cr: f64,
     /// dK/dP in tension (see [`GridPoint::pull_stiffening_per_n`]).
     pull_stiffening: Matrix6<f64>,
+    /// See [`GridPoint::post_buckling_rate`].
+    post_buckling: [f64; 2],
 }
 
 /// A built HSA model of one spec. Cheap to query, built once.
@@ -167,6 +180,13 @@ pub struct GridPoint {
     /// units per N]: the reference's secant between the tangent at rest and at
     /// a 3 mm pull ([`reference::pull`]), interpolated like the buckling load.
     pub pull_stiffening_per_n: Matrix6<f64>,
+    /// How the axial load and the twist torque on the top change per metre
+    /// of shortening past the cap, `[N/m, N m/m]`: the line from the cap to
+    /// the reference's own buckled equilibrium at 6 mm (4.5 or 3 mm where it
+    /// finds none there; [`reference::post_buckling`]), interpolated like
+    /// the buckling load;
+    /// from the nearest twist that has one where the reference found none.
+    pub post_buckling_rate: [f64; 2],
 }
 
 /// Viscoelastic memory of one HSA (Prony internal states). The states hold
@@ -300,6 +320,58 @@ pub fn euler_formula_load_n(k: &Matrix6<f64>, length: f64) -> f64 {
 }
 
 /// Catmull-Rom interpolation on a uniform grid at fractional index `u`.
+/// The compressive axial load with the buckling cap: linear up to
+/// `BUCKLE_ONSET` of `p_cr`, then saturating smoothly at `p_cr` (tension
+/// passes unchanged).
+fn capped_axial(axial: f64, p_cr: f64) -> f64 {
+    if -axial > BUCKLE_ONSET * p_cr {
+        let span = (1.0 - BUCKLE_ONSET) * p_cr;
+        let x = -axial - BUCKLE_ONSET * p_cr;
+        -(BUCKLE_ONSET * p_cr + span * (x / span).tanh())
+    } else {
+        axial
+    }
+}
+
+/// `[axial, twist]` rate of each coarse grid point (every `every`-th of
+/// `grid`, `coarse` its buckling): the slope that carries the production
+/// model's capped load at the reference's buckled shortening onto the
+/// reference's own buckled wrench there, per metre of shortening taken into
+/// the mode. A point whose buckled solve failed takes its nearest neighbour's.
+fn post_buckling_rates(
+    grid: &[GridPoint],
+    every: usize,
+    coarse: &[reference::buckling::Buckling],
+) -> Vec<[f64; 2]> {
+    let own: Vec<Option<[f64; 2]>> = coarse
+        .iter()
+        .enumerate()
+        .map(|(j, b)| {
+            let (s_b, w) = b.buckled?;
+            let k = &grid[j * every].k;
+            // the production model's pure compression by s_b at this twist
+            // (no bending offset, so the beam-column adds nothing)
+            let axial = -k[(2, 2)] * s_b;
+            let into_mode = (capped_axial(axial, b.critical_load_n) - axial) / k[(2, 2)];
+            let d2 = -s_b + into_mode;
+            let rate = [
+                (w[2] - k[(2, 2)] * d2) / into_mode,
+                (w[5] - k[(5, 2)] * d2) / into_mode,
+            ];
+            (into_mode > 0.0 && rate.iter().all(|v| v.is_finite())).then_some(rate)
+        })
+        .collect();
+    (0..own.len())
+        .map(|j| {
+            (0..own.len())
+                .flat_map(|d| [j.checked_sub(d), Some(j + d)])
+                .flatten()
+                .find_map(|i| own.get(i).copied().flatten())
+                .unwrap_or([0.0; 2])
+        })
+        .collect()
+}
+
 fn catmull(vals: &[f64], u: f64) -> f64 {
     let n = vals.len();
     let i = (u.floor() as isize).clamp(0, n as isize - 2) as usize;
@@ -348,7 +420,12 @@ fn rot_z(a: f64) -> UnitQuaternion<f64> {
 impl HsaModel {
     pub fn build(spec: &HsaSpec) -> Result<HsaModel, HsaError> {
         spec.validate()?;
-        HsaModel::build_with(spec, &Params::default())
+        if let Some(m) = built::get(spec) {
+            return Ok(m);
+        }
+        let m = HsaModel::build_with(spec, &Params::default())?;
+        built::put(spec, &m);
+        Ok(m)
     }
 
     /// Build with given material constants (calibration and studies).
@@ -381,16 +458,19 @@ impl HsaModel {
                 path_stiffness,
                 p_cr: f64::NAN,
                 pull_stiffening_per_n: Matrix6::repeat(f64::NAN),
+                post_buckling_rate: [f64::NAN; 2],
             });
         }
         // the buckling load from the lattice's own eigenproblem, every
         // BUCKLING_STEP_DEG (it varies slowly with twist), interpolated between
         let every = (BUCKLING_STEP_DEG / GRID_STEP_DEG).round() as usize;
-        let coarse: Vec<reference::buckling::Buckling> = grid
-            .iter()
-            .step_by(every)
-            .map(|g| {
-                let lat = lattice::build_lattice(spec, &dev, g.twist_rad * hand, params);
+        // each point solves its lattice's eigenproblem, its 3 mm pull and its
+        // buckled branch (about 0.2 s): in parallel, in order
+        let coarse_twists: Vec<f64> = grid.iter().step_by(every).map(|g| g.twist_rad).collect();
+        let coarse: Vec<reference::buckling::Buckling> = coarse_twists
+            .par_iter()
+            .map(|&twist_rad| {
+                let lat = lattice::build_lattice(spec, &dev, twist_rad * hand, params);
                 reference::buckling::buckling_of_lattice(&lat, &spec.damage.to_string())
             })
             .collect::<Result<_, _>>()?;
@@ -403,8 +483,15 @@ impl HsaModel {
                     .collect()
             })
             .collect();
+        let coarse_post: Vec<[f64; 2]> = post_buckling_rates(&grid, every, &coarse);
+        let coarse_post_col = |e: usize| -> Vec<f64> { coarse_post.iter().map(|c| c[e]).collect() };
+        let (post_z, post_t) = (coarse_post_col(0), coarse_post_col(1));
         for (i, g) in grid.iter_mut().enumerate() {
             g.p_cr = catmull(&coarse_pcr, i as f64 / every as f64);
+            g.post_buckling_rate = [
+                catmull(&post_z, i as f64 / every as f64),
+                catmull(&post_t, i as f64 / every as f64),
+            ];
             g.pull_stiffening_per_n = Matrix6::from_fn(|r, c| {
                 catmull(&coarse_stiff_k[r * 6 + c], i as f64 / every as f64)
             });
@@ -422,6 +509,10 @@ impl HsaModel {
             .collect();
         let kp = col(&|g: &GridPoint| g.path_stiffness);
         let pcr = col(&|g: &GridPoint| g.p_cr);
+        let post: [Vec<f64>; 2] = [
+            col(&|g: &GridPoint| g.post_buckling_rate[0]),
+            col(&|g: &GridPoint| g.post_buckling_rate[1]),
+        ];
         let skcols: Vec<Vec<f64>> = (0..36)
             .map(|e| col(&|g: &GridPoint| g.pull_stiffening_per_n[(e / 6, e % 6)]))
             .collect();
@@ -438,6 +529,7 @@ impl HsaModel {
                 hold_torque: 0.0,
                 path_energy: 0.0,
                 p_cr: at(&pcr, theta).max(1e-6),
+                post_buckling: [at(&post[0], theta), at(&post[1], theta)],
                 pull_stiffening: {
                     let sk = Matrix6::from_fn(|r, c| at(&skcols[r * 6 + c], theta));
                     0.5 * (sk + sk.transpose())
@@ -553,6 +645,10 @@ impl HsaModel {
             path_energy: a.path_energy + t * (b.path_energy - a.path_energy),
             p_cr: a.p_cr + t * (b.p_cr - a.p_cr),
             pull_stiffening: a.pull_stiffening + (b.pull_stiffening - a.pull_stiffening) * t,
+            post_buckling: [
+                a.post_buckling[0] + t * (b.post_buckling[0] - a.post_buckling[0]),
+                a.post_buckling[1] + t * (b.post_buckling[1] - a.post_buckling[1]),
+            ],
         }
     }
 
@@ -800,22 +896,24 @@ impl HsaModel {
         length_m: f64,
     ) -> Vector6<f64> {
         let lin = row.k * delta;
-        let p_cr = row.p_cr;
         let axial = lin[2]; // > 0 tension (top pulled up), < 0 compression
-        let axial_eff = if -axial > BUCKLE_ONSET * p_cr {
-            let span = (1.0 - BUCKLE_ONSET) * p_cr;
-            let x = -axial - BUCKLE_ONSET * p_cr;
-            -(BUCKLE_ONSET * p_cr + span * (x / span).tanh())
-        } else {
-            axial
-        };
+        let axial_eff = capped_axial(axial, row.p_cr);
         // Past the cap the extra shortening goes into the buckling mode, not
         // into axial strain of the lattice: it is taken out of the deviation,
         // so that every row coupled to the axial one (the twist torque above
         // all) stops growing with it, as the reference solver shows.
         let mut d = *delta;
-        d[2] += (axial_eff - axial) / row.k[(2, 2)];
+        let into_mode = (axial_eff - axial) / row.k[(2, 2)];
+        d[2] += into_mode;
         let mut out = row.k * d;
+        // and as the mode grows the buckled lattice's load and torque fall
+        // (a cut lattice's plateau lies below its eigenvalue load): along the
+        // line to the reference's own buckled equilibrium
+        let along = into_mode.min(POST_BUCKLING_RANGE_M);
+        let post = [row.post_buckling[0] * along, row.post_buckling[1] * along];
+        out[2] += post[0];
+        out[5] += post[1];
+        let axial_eff = axial_eff + post[0];
         // In tension the pull changes the lattice itself (the struts turn into
         // line with it, a cut's free members first): the second-order term
         // `w = K d + (P / 2) (dK/dP) d` of the axial and twist rows, with
@@ -1010,5 +1108,42 @@ impl HsaModel {
     pub fn critical_load_n(&self, twist_rad: f64) -> f64 {
         let (lo, hi) = self.theta_range();
         self.row_at(twist_rad.clamp(lo, hi)).p_cr
+    }
+}
+
+/// Models built with the default materials, by spec. A recording and its
+/// test window of one specimen, and a wrist made again for each of its
+/// trials, build the same HSA again; a build solves 16 lattice geometries
+/// and six eigenproblems with their pulled and buckled equilibria (about a
+/// second), a clone copies a few hundred kB. A build is a pure function of
+/// its spec, so a hit returns exactly what a build would.
+mod built {
+    use std::sync::Mutex;
+
+    use super::HsaModel;
+    use crate::spec::HsaSpec;
+
+    /// Models kept (first in, first out): 64 at about 0.3 MB each.
+    const CAPACITY: usize = 64;
+
+    static MODELS: Mutex<Vec<(HsaSpec, HsaModel)>> = Mutex::new(Vec::new());
+
+    pub(super) fn get(spec: &HsaSpec) -> Option<HsaModel> {
+        let models = MODELS.lock().unwrap_or_else(|e| e.into_inner());
+        models
+            .iter()
+            .find(|(s, _)| s == spec)
+            .map(|(_, m)| m.clone())
+    }
+
+    pub(super) fn put(spec: &HsaSpec, model: &HsaModel) {
+        let mut models = MODELS.lock().unwrap_or_else(|e| e.into_inner());
+        if models.iter().any(|(s, _)| s == spec) {
+            return;
+        }
+        if models.len() == CAPACITY {
+            models.remove(0);
+        }
+        models.push((spec.clone(), model.clone()));
     }
 }

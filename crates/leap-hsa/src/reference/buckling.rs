@@ -16,6 +16,7 @@ use nalgebra::{DMatrix, Matrix6, Vector6};
 
 use super::corotational::{EndState, Vector12};
 use super::newton;
+use super::post_buckling;
 use super::profile::ProfileMatrix;
 use super::pull;
 use super::structure::{NodeKind, Structure, StructureOptions};
@@ -39,6 +40,11 @@ pub struct Buckling {
     /// of [`pull::PULL_M`] (the reference's own nonlinear equilibrium there),
     /// per newton of the pull's linear axial load.
     pub pull_stiffening_per_n: Matrix6<f64>,
+    /// A stable buckled equilibrium: its shortening [m] (the first of
+    /// [`post_buckling::BUCKLED_SHORTENINGS_M`] reached) and base wrench
+    /// (structure frame, about the base origin); `None` where no guess from
+    /// the mode reached one ([`post_buckling::buckled_wrench`]).
+    pub buckled: Option<(f64, Vector6<f64>)>,
 }
 
 impl ReferenceSolver {
@@ -278,6 +284,7 @@ pub(crate) fn finish(
     let lambda = 1.0 / mu;
     let pull_stiffening_per_n =
         pull::secant_rate(st, &problem.axial_unit, &problem.k_rest).map_err(err)? / problem.p1;
+    let buckled = post_buckling::buckled_wrench(st, problem, phi, lambda).ok();
     // where the mode's translations peak
     let (mut best, mut z_best) = (0.0, 0.0);
     for (i, k) in st.kind.iter().enumerate() {
@@ -294,6 +301,7 @@ pub(crate) fn finish(
         critical_shortening_m: lambda,
         mode_peak_height: z_best / st.top_master.z,
         pull_stiffening_per_n,
+        buckled,
     })
 }
 

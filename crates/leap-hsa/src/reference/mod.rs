@@ -9,6 +9,9 @@
 //! * [`profile`]: the profile LDL^T solver of the tangent.
 //! * [`newton`]: assembly, Newton, displacement stepping with step cutting.
 //! * [`buckling`]: the weakest mode of the geometric-stiffness eigenproblem.
+//! * [`pull`], [`post_buckling`]: the lattice pulled 3 mm and buckled 6 mm
+//!   along its rest path, what the production model's tension and buckling
+//!   laws take from the reference.
 //!
 //! # Boundary condition
 //! As in recordings: the base cap is fixed and the top cap's whole pose is
@@ -26,6 +29,7 @@
 pub mod buckling;
 pub mod corotational;
 pub mod newton;
+pub mod post_buckling;
 pub mod profile;
 pub mod pull;
 pub mod structure;
