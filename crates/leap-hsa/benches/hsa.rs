@@ -3,6 +3,7 @@
 //! Target: a sample in <= 3 us so 1 h at 360 Hz (1.3 M samples) takes <= 10 s.
 
 use criterion::{criterion_group, criterion_main, Criterion};
+use leap_hsa::lattice::Params;
 use leap_hsa::{DamageState, HsaModel, HsaSpec, Specimen};
 use nalgebra::{Isometry3, Translation3, UnitQuaternion};
 use std::hint::black_box;
@@ -15,8 +16,10 @@ fn spec() -> HsaSpec {
 
 fn bench(c: &mut Criterion) {
     let s = spec();
+    // build_with: `build` returns a kept model for a spec it has built
+    // before, and a benchmark builds the same spec every iteration
     c.bench_function("build (16 twist grid points)", |b| {
-        b.iter(|| HsaModel::build(black_box(&s)).unwrap())
+        b.iter(|| HsaModel::build_with(black_box(&s), &Params::default()).unwrap())
     });
     let m = HsaModel::build(&s).unwrap();
     let poses: Vec<Isometry3<f64>> = (0..360)

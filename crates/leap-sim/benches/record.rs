@@ -5,6 +5,7 @@
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use leap_data::{DataError, Row, RowSink};
+use leap_hsa::lattice::Params;
 use leap_hsa::{DamageState, Handedness, HsaModel, HsaSpec, Specimen};
 use leap_sim::record::{hand_pose, trajectory_for};
 use leap_sim::{record_on_model, NoProgress, RecordSpec, Resampler, SensorConfig, SensorState};
@@ -49,8 +50,9 @@ fn bench_record(c: &mut Criterion) {
             black_box((st.physics_steps, sink.1))
         })
     });
+    // build_with: `build` returns a kept model for a spec it has built before
     g.bench_function("build_model", |b| {
-        b.iter(|| black_box(HsaModel::build(&hsa).unwrap()))
+        b.iter(|| black_box(HsaModel::build_with(&hsa, &Params::default()).unwrap()))
     });
     g.finish();
 
