@@ -182,7 +182,7 @@ pub struct GridPoint {
     pub pull_stiffening_per_n: Matrix6<f64>,
     /// How the axial load and the twist torque on the top change per metre
     /// of shortening past the cap, `[N/m, N m/m]`: the line from the cap to
-    /// the reference's own buckled equilibrium at 6 mm (4.5 or 3 mm where it
+    /// the reference's own buckled equilibrium at 6 mm (4.5 mm where it
     /// finds none there; [`reference::post_buckling`]), interpolated like
     /// the buckling load;
     /// from the nearest twist that has one where the reference found none.
@@ -319,7 +319,6 @@ pub fn euler_formula_load_n(k: &Matrix6<f64>, length: f64) -> f64 {
     4.0 * std::f64::consts::PI.powi(2) * ei / (length * length)
 }
 
-/// Catmull-Rom interpolation on a uniform grid at fractional index `u`.
 /// The compressive axial load with the buckling cap: linear up to
 /// `BUCKLE_ONSET` of `p_cr`, then saturating smoothly at `p_cr` (tension
 /// passes unchanged).
@@ -372,6 +371,7 @@ fn post_buckling_rates(
         .collect()
 }
 
+/// Catmull-Rom interpolation on a uniform grid at fractional index `u`.
 fn catmull(vals: &[f64], u: f64) -> f64 {
     let n = vals.len();
     let i = (u.floor() as isize).clamp(0, n as isize - 2) as usize;

@@ -1,5 +1,5 @@
 //! The lattice deep on its buckled branch: the wrench at a shortening of
-//! [`BUCKLED_SHORTENING_M`], the reference's own equilibrium there.
+//! the first of [`BUCKLED_SHORTENINGS_M`], the reference's own equilibrium there.
 //!
 //! Past its buckling load a clamped lattice does not hold its load and its
 //! twist torque: the mode's amplitude grows with the shortening and carries
