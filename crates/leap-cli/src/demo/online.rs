@@ -407,9 +407,79 @@ pub fn run_online(
     progress.finish_phase();
     timings.insert("recordings_s".into(), t.elapsed().as_secs_f64());
 
-    // Replays, one after another (each member pass uses every core).
+    // Replays, in parallel over the cases: a replay's per-sample updates are sequential by
+    // nature, so one replay at a time left a core idle for most of the phase. Each replay is
+    // deterministic on its own; the results are gathered in the cases' order below.
     let t = Instant::now();
     progress.start_phase("online: replays", cases.len() as u64);
+    struct Replayed {
+        r: Replay,
+        start: TrustedWeights,
+        stream: Stream,
+        /// Recovery after each of the case's events, in order.
+        recovery: Vec<Option<f64>>,
+        detect: Option<Detectability>,
+    }
+    let replayed: Vec<Replayed> = cases
+        .par_iter()
+        .zip(recorded.into_par_iter())
+        .map(|(c, (intact, mut stream, without))| -> Result<Replayed> {
+            let start = initial_weights(model, &intact)?;
+            let var = track::reference_variance(&intact.wrenches);
+            let mut reference = stream.wrenches.clone();
+            if c.faults {
+                // A frozen driver for 5 s, a NaN burst for 2 s (at 1/3 and 2/3 of the stream).
+                let (f0, f1) = (index_at(&stream.t_s, s.false_alarm_stream_s / 3.0), 500);
+                let held = reference[f0];
+                for r in reference.iter_mut().skip(f0).take(f1) {
+                    *r = held;
+                }
+                let g0 = index_at(&stream.t_s, 2.0 * s.false_alarm_stream_s / 3.0);
+                for r in reference.iter_mut().skip(g0).take(200) {
+                    r[2] = f64::NAN;
+                }
+            }
+            let r = track::replay(
+                model,
+                &start,
+                &s.online,
+                &stream.t_s,
+                &stream.poses,
+                None,
+                &reference,
+                100,
+            )
+            .with_context(|| format!("replaying {}", c.name))?;
+            let recovery = if c.faults {
+                Vec::new()
+            } else {
+                c.event_t
+                    .iter()
+                    .map(|&te| {
+                        recovery_time(model, &stream, &r, &start, te, s.recovery_window_s, &var)
+                    })
+                    .collect::<Result<_>>()?
+            };
+            let detect = match (&without, c.event_t.first()) {
+                (Some(w), Some(&te)) if !c.faults && c.name != "showcase" => {
+                    detectability(&stream, w, &r.online, te, &c.stream.sensors)
+                }
+                _ => None,
+            };
+            if c.name == "showcase" {
+                // Fixed weights over the whole stream, for the figure.
+                stream.wrenches = reference;
+            }
+            progress.advance(1);
+            Ok(Replayed {
+                r,
+                start,
+                stream,
+                recovery,
+                detect,
+            })
+        })
+        .collect::<Result<_>>()?;
     let mut delays: BTreeMap<String, Option<f64>> = BTreeMap::new();
     let mut recovery: BTreeMap<String, Option<f64>> = BTreeMap::new();
     let mut by_kind: BTreeMap<&str, (Vec<f64>, usize)> = BTreeMap::new();
@@ -422,36 +492,17 @@ pub fn run_online(
     let mut showcase = None;
     let mut showcase_events = Vec::new();
     let mut detect: BTreeMap<&str, Vec<(String, bool, Detectability)>> = BTreeMap::new();
-    for (c, (intact, mut stream, without)) in cases.iter().zip(recorded) {
-        let start = initial_weights(model, &intact)?;
-        let var = track::reference_variance(&intact.wrenches);
-        let n = stream.t_s.len();
-        let mut reference = stream.wrenches.clone();
-        if c.faults {
-            // A frozen driver for 5 s, a NaN burst for 2 s (at 1/3 and 2/3 of the stream).
-            let (f0, f1) = (index_at(&stream.t_s, s.false_alarm_stream_s / 3.0), 500);
-            let held = reference[f0];
-            for r in reference.iter_mut().skip(f0).take(f1) {
-                *r = held;
-            }
-            let g0 = index_at(&stream.t_s, 2.0 * s.false_alarm_stream_s / 3.0);
-            for r in reference.iter_mut().skip(g0).take(200) {
-                r[2] = f64::NAN;
-            }
-        }
-        let r = track::replay(
-            model,
-            &start,
-            &s.online,
-            &stream.t_s,
-            &stream.poses,
-            None,
-            &reference,
-            100,
-        )?;
+    for (c, x) in cases.iter().zip(replayed) {
+        let Replayed {
+            r,
+            start,
+            stream,
+            recovery: rec,
+            detect: det,
+        } = x;
         update_s.extend_from_slice(&r.update_s);
         let alarms: Vec<f64> = r.events.iter().map(|e| e.t_s).collect();
-        let end = stream.t_s[n - 1];
+        let end = stream.t_s[stream.t_s.len() - 1];
         if c.faults {
             false_alarms += alarms.len();
             intact_hours += end / 3600.0;
@@ -462,26 +513,17 @@ pub fn run_online(
         }
         if c.name == "showcase" {
             let d = track::detection_delays(&c.event_t, &alarms, end);
-            for (ev, (te, dd)) in c.events.split(';').zip(c.event_t.iter().zip(&d)) {
+            for ((ev, dd), rr) in c.events.split(';').zip(&d).zip(&rec) {
                 let label = ev.split_once(':').map_or(ev, |x| x.1).trim().to_string();
                 delays.insert(format!("showcase {label}"), *dd);
-                recovery.insert(
-                    format!("showcase {label}"),
-                    recovery_time(model, &stream, &r, &start, *te, s.recovery_window_s, &var)?,
-                );
+                recovery.insert(format!("showcase {label}"), *rr);
             }
             showcase_events = r.events.clone();
-            // Fixed weights over the whole stream, for the figure.
-            stream.wrenches = reference;
             showcase = Some((stream, r, start));
         } else if !c.faults {
-            let te = c.event_t[0];
             let d = track::detection_delays(&c.event_t, &alarms, end)[0];
             delays.insert(c.name.clone(), d);
-            recovery.insert(
-                c.name.clone(),
-                recovery_time(model, &stream, &r, &start, te, s.recovery_window_s, &var)?,
-            );
+            recovery.insert(c.name.clone(), rec.first().copied().flatten());
             let kind = match c.name.get(..2) {
                 Some("VC") => "vertical_cuts",
                 Some("HC") => "horizontal_cuts",
@@ -492,17 +534,13 @@ pub fn run_online(
             if let Some(d) = d {
                 e.0.push(d);
             }
-            if let Some(x) = without
-                .as_ref()
-                .and_then(|w| detectability(&stream, w, &r.online, te, &c.stream.sensors))
-            {
+            if let Some(x) = det {
                 detect
                     .entry(kind)
                     .or_default()
                     .push((c.name.clone(), d.is_some(), x));
             }
         }
-        progress.advance(1);
     }
     progress.finish_phase();
     timings.insert("replays_s".into(), t.elapsed().as_secs_f64());
