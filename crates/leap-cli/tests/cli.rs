@@ -486,6 +486,14 @@ fn demo_quick_writes_the_report_and_plots_and_is_deterministic() {
         assert!(a["online"].get(k).is_some(), "online.{k} missing");
     }
     assert!(p.join("a/online_error_over_time.png").exists());
+    let fa = &a["online"]["false_alarms"];
+    assert_eq!(
+        fa["pre_event_alarm_list"]
+            .as_array()
+            .map(|l| l.len() as u64),
+        fa["pre_event_alarms_in_detection_streams"].as_u64(),
+        "each pre-event alarm listed with its stream: {fa}"
+    );
     // Each event stream against itself recorded without the event: identical before it
     // (beyond the anti-alias filter's 0.1 s), or the figures compare different motions.
     let det = a["online"]["detectability"]["by_kind"]

@@ -488,6 +488,9 @@ pub fn run_online(
     let mut faults_held = 0u64;
     let mut pre_event_alarms = 0usize;
     let mut pre_event_hours = 0.0f64;
+    // Which stream raised each pre-event alarm, when, and in which components: a reader
+    // who sees one wants to look at that stream.
+    let mut pre_event_list: Vec<Value> = Vec::new();
     let mut update_s = Vec::new();
     let mut showcase = None;
     let mut showcase_events = Vec::new();
@@ -510,6 +513,13 @@ pub fn run_online(
         } else if let Some(&te) = c.event_t.first() {
             pre_event_alarms += alarms.iter().filter(|&&a| a < te).count();
             pre_event_hours += te / 3600.0;
+            for e in r.events.iter().filter(|e| e.t_s < te) {
+                pre_event_list.push(json!({
+                    "stream": c.name, "t_s": e.t_s, "event_t_s": te,
+                    "components": e.components, "test": e.test,
+                    "step_statistic": e.step_statistic,
+                }));
+            }
         }
         if c.name == "showcase" {
             let d = track::detection_delays(&c.event_t, &alarms, end);
@@ -636,6 +646,7 @@ pub fn run_online(
             "note": "each intact stream carries a 5 s frozen F/T stretch and a 2 s NaN stretch; \
                      an alarm there would count here",
             "pre_event_alarms_in_detection_streams": pre_event_alarms,
+            "pre_event_alarm_list": pre_event_list,
             "pre_event_minutes": pre_event_hours * 60.0,
         },
         "recovery_s": {
