@@ -486,14 +486,21 @@ fn demo_quick_writes_the_report_and_plots_and_is_deterministic() {
         assert!(a["online"].get(k).is_some(), "online.{k} missing");
     }
     assert!(p.join("a/online_error_over_time.png").exists());
+    // Each pre-event alarm names a detection stream and falls before that stream's event.
     let fa = &a["online"]["false_alarms"];
-    assert_eq!(
-        fa["pre_event_alarm_list"]
-            .as_array()
-            .map(|l| l.len() as u64),
-        fa["pre_event_alarms_in_detection_streams"].as_u64(),
-        "each pre-event alarm listed with its stream: {fa}"
-    );
+    let streams = a["online"]["detection_delay_s"]["per_event"]
+        .as_object()
+        .expect("online.detection_delay_s.per_event");
+    for e in fa["pre_event_alarm_list"]
+        .as_array()
+        .expect("pre_event_alarm_list")
+    {
+        assert!(streams.contains_key(e["stream"].as_str().unwrap()), "{e}");
+        assert!(
+            e["t_s"].as_f64().unwrap() < e["event_t_s"].as_f64().unwrap(),
+            "{e}"
+        );
+    }
     // Each event stream against itself recorded without the event: identical before it
     // (beyond the anti-alias filter's 0.1 s), or the figures compare different motions.
     let det = a["online"]["detectability"]["by_kind"]

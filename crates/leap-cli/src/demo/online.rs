@@ -486,7 +486,6 @@ pub fn run_online(
     let mut false_alarms = 0usize;
     let mut intact_hours = 0.0f64;
     let mut faults_held = 0u64;
-    let mut pre_event_alarms = 0usize;
     let mut pre_event_hours = 0.0f64;
     // Which stream raised each pre-event alarm, when, and in which components: a reader
     // who sees one wants to look at that stream.
@@ -511,7 +510,6 @@ pub fn run_online(
             intact_hours += end / 3600.0;
             faults_held += r.faults;
         } else if let Some(&te) = c.event_t.first() {
-            pre_event_alarms += alarms.iter().filter(|&&a| a < te).count();
             pre_event_hours += te / 3600.0;
             for e in r.events.iter().filter(|e| e.t_s < te) {
                 pre_event_list.push(json!({
@@ -645,7 +643,7 @@ pub fn run_online(
             "sensor_fault_samples_held": faults_held,
             "note": "each intact stream carries a 5 s frozen F/T stretch and a 2 s NaN stretch; \
                      an alarm there would count here",
-            "pre_event_alarms_in_detection_streams": pre_event_alarms,
+            "pre_event_alarms_in_detection_streams": pre_event_list.len(),
             "pre_event_alarm_list": pre_event_list,
             "pre_event_minutes": pre_event_hours * 60.0,
         },
