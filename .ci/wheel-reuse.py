@@ -41,10 +41,11 @@ def main():
     ws = graph(["test", "--workspace", "--no-run"])
     py = graph(["build", "-p", "leap-python"])
     built = set(keys(ws))
-    missing = sorted({u["pkg_id"].split("#")[-1] + " " + u["mode"]
-                      for u, k in zip(py, keys(py)) if k not in built})
-    print(f"{len(missing)} of the wheel's {len(py)} units are not built by the tests:")
-    for m in missing:
+    missing = [u for u, k in zip(py, keys(py)) if k not in built]
+    names = sorted({u["pkg_id"].split("#")[-1] + " " + u["mode"] for u in missing})
+    print(f"{len(missing)} of the wheel's {len(py)} units are not built by the tests "
+          f"({len(names)} package/mode pairs):")
+    for m in names:
         print("  " + m)
     return 0
 
