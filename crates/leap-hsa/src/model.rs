@@ -46,6 +46,11 @@
 //!   As the mode grows, the load and the torque fall along the line to the
 //!   reference's own buckled equilibrium at 6 mm
 //!   ([`crate::reference::post_buckling`], at the eigenproblem's twists).
+//! * Pre-stress: the lattice as built is not a perfect mechanism, so twisted
+//!   onto the rest path of the rebuilt lattices it already pulls (intact,
+//!   1.05 N at 180 deg): the reference's axial force there
+//!   ([`crate::reference::prestress`], by continuation along the twist at
+//!   every build) is added to the axial load, before the buckling cap.
 //! * Tension stiffening: the axial and twist rows of a pulled lattice gain
 //!   the second-order term `(P / 2) (dK/dP) d`, `dK/dP` the secant of the
 //!   reference's own condensed tangent between rest and a 3 mm pull
@@ -144,6 +149,8 @@ struct Row {
     pull_stiffening: Matrix6<f64>,
     /// See [`GridPoint::post_buckling_rate`].
     post_buckling: [f64; 2],
+    /// See [`GridPoint::prestress_n`].
+    prestress_n: f64,
 }
 
 /// A built HSA model of one spec. Cheap to query, built once.
@@ -187,6 +194,10 @@ pub struct GridPoint {
     /// the buckling load;
     /// from the nearest twist that has one where the reference found none.
     pub post_buckling_rate: [f64; 2],
+    /// The axial force the as-built lattice carries on this rest pose beyond
+    /// what the rebuilt one does [N] (> 0: it pulls; reference minus
+    /// production, [`reference::prestress`]).
+    pub prestress_n: f64,
 }
 
 /// Viscoelastic memory of one HSA (Prony internal states). The states hold
@@ -371,6 +382,22 @@ fn post_buckling_rates(
         .collect()
 }
 
+/// Energy along the rest path: the trapezoid of the holding torque from
+/// twist 0 (row `i0`).
+fn path_energy_from_hold(rows: &mut [Row], i0: usize, step: f64) {
+    rows[i0].path_energy = 0.0;
+    for i in (i0 + 1)..rows.len() {
+        let e =
+            rows[i - 1].path_energy + 0.5 * step * (rows[i - 1].hold_torque + rows[i].hold_torque);
+        rows[i].path_energy = e;
+    }
+    for i in (0..i0).rev() {
+        let e =
+            rows[i + 1].path_energy - 0.5 * step * (rows[i + 1].hold_torque + rows[i].hold_torque);
+        rows[i].path_energy = e;
+    }
+}
+
 /// Catmull-Rom interpolation on a uniform grid at fractional index `u`.
 fn catmull(vals: &[f64], u: f64) -> f64 {
     let n = vals.len();
@@ -459,6 +486,7 @@ impl HsaModel {
                 p_cr: f64::NAN,
                 pull_stiffening_per_n: Matrix6::repeat(f64::NAN),
                 post_buckling_rate: [f64::NAN; 2],
+                prestress_n: 0.0,
             });
         }
         // the buckling load from the lattice's own eigenproblem, every
@@ -530,6 +558,7 @@ impl HsaModel {
                 path_energy: 0.0,
                 p_cr: at(&pcr, theta).max(1e-6),
                 post_buckling: [at(&post[0], theta), at(&post[1], theta)],
+                prestress_n: 0.0,
                 pull_stiffening: {
                     let sk = Matrix6::from_fn(|r, c| at(&skcols[r * 6 + c], theta));
                     0.5 * (sk + sk.transpose())
@@ -586,30 +615,92 @@ impl HsaModel {
             }
             set(&mut rows[i], &acc);
         }
-        // energy along the path: trapezoid of the holding torque from twist 0
-        for i in (i0 + 1)..n_rows {
-            let e = rows[i - 1].path_energy
-                + 0.5 * step * (rows[i - 1].hold_torque + rows[i].hold_torque);
-            rows[i].path_energy = e;
-        }
-        for i in (0..i0).rev() {
-            let e = rows[i + 1].path_energy
-                - 0.5 * step * (rows[i + 1].hold_torque + rows[i].hold_torque);
-            rows[i].path_energy = e;
-        }
+        path_energy_from_hold(&mut rows, i0, step);
         let total: f64 = PRONY_FRACTION.iter().sum();
         let mut prony_ratio = [0.0; 3];
         for (r, g) in prony_ratio.iter_mut().zip(PRONY_FRACTION) {
             *r = g / (1.0 - total);
         }
-        Ok(HsaModel {
+        let mut m = HsaModel {
             spec: spec.clone(),
             theta0,
             step,
             rows,
             grid,
             prony_ratio,
-        })
+        };
+        m.add_prestress(params)?;
+        Ok(m)
+    }
+
+    /// The as-built lattice's axial pre-stress on the rest path
+    /// ([`reference::prestress`]): the reference's axial force at every grid
+    /// twist's rest pose, by continuation from rest (both directions at
+    /// once), less the production model's there (zero up to the
+    /// beam-column's share), interpolated on the fine table like the
+    /// stiffness, and added to the axial load before the buckling cap (a
+    /// pre-tensioned lattice takes more shortening to buckle).
+    ///
+    /// Only the axial force is taken. The twist torque differs on the rest
+    /// path too (the reference's holding torque is 20-30% lower from 90 deg
+    /// on), but along the recorded trajectories the production model's
+    /// torque already matches the reference's to 2.6-4.8%: its steeper
+    /// axial-twist coupling makes up for the higher holding torque in the
+    /// pulled poses. Taking the reference's torque offset as well (18:00 UTC
+    /// probe, docs/twin.md section 16), or the torque that would make the
+    /// offset conservative (`fz0'(theta) dz - fz0 z_rest'(theta)`, from the
+    /// energy `fz0 (z - z_rest)`), moved the torque's error against the
+    /// reference to 8-12%. The price of the force alone: a stiffness that is
+    /// not symmetric in the axial-twist pair, so the twist-free spring
+    /// constant at large twist rises with the pre-stress's growth (150 deg:
+    /// 1.02 N/mm against the reference's 0.77; 0.69 without it), while the
+    /// twist-held one, the condition of Good et al.'s servo, moves onto the
+    /// reference's (4.17 against 4.12 N/mm; 3.80 without it: the pre-tension
+    /// keeps the measurement's compression off the buckling cap).
+    fn add_prestress(&mut self, params: &Params) -> Result<(), HsaError> {
+        let i0 = self
+            .grid
+            .iter()
+            .position(|g| g.twist_rad.abs() < 1e-9)
+            .expect("the grid holds twist 0");
+        let twists: Vec<f64> = self.grid.iter().map(|g| g.twist_rad).collect();
+        let up: Vec<usize> = ((i0 + 1)..twists.len()).collect();
+        let down: Vec<usize> = (0..i0).rev().collect();
+        let chain = |idx: &[usize]| -> Vec<Isometry3<f64>> {
+            idx.iter()
+                .map(|&i| self.rest_pose(twists[i], 0.0))
+                .collect()
+        };
+        let (cu, cd) = (chain(&up), chain(&down));
+        let (wu, wd) = rayon::join(
+            || reference::prestress::wrenches_along(&self.spec, params, &cu),
+            || reference::prestress::wrenches_along(&self.spec, params, &cd),
+        );
+        let (wu, wd) = (wu?, wd?);
+        let mut off = vec![0.0; twists.len()];
+        for (idx, poses, ws) in [(&up, &cu, &wu), (&down, &cd, &wd)] {
+            for ((&i, pose), w) in idx.iter().zip(poses).zip(ws) {
+                let prod = self.wrench_quasi_static_near(pose, 0.0, twists[i]);
+                off[i] = w[2] - prod[2];
+            }
+        }
+        if let Some(bad) = off.iter().position(|v| !v.is_finite()) {
+            return Err(HsaError::NonFinite {
+                quantity: format!(
+                    "the as-built lattice's axial pre-stress at {:.0} deg of twist [N]",
+                    twists[bad].to_degrees()
+                ),
+                value: off[bad],
+            });
+        }
+        for (g, o) in self.grid.iter_mut().zip(&off) {
+            g.prestress_n = *o;
+        }
+        let gstep = GRID_STEP_DEG.to_radians();
+        for (i, row) in self.rows.iter_mut().enumerate() {
+            row.prestress_n = catmull(&off, i as f64 * self.step / gstep);
+        }
+        Ok(())
     }
 
     pub fn spec(&self) -> &HsaSpec {
@@ -649,6 +740,7 @@ impl HsaModel {
                 a.post_buckling[0] + t * (b.post_buckling[0] - a.post_buckling[0]),
                 a.post_buckling[1] + t * (b.post_buckling[1] - a.post_buckling[1]),
             ],
+            prestress_n: a.prestress_n + t * (b.prestress_n - a.prestress_n),
         }
     }
 
@@ -695,6 +787,9 @@ impl HsaModel {
         ];
         let mut g_top = self.elastic_load(&row, &delta, &chord, self.rest_length_m(theta));
         g_top[5] += hold;
+        // (the pre-stress's force is not in the energy: a term fz0 dz with no
+        // stored energy of its own beside it would make a shortened reading a
+        // turn on, where fz0 is large, look cheaper than the untwisted pull)
         let energy_j = path_energy + hold * delta[5] + 0.5 * delta.dot(&(row.k * delta));
         Reading {
             theta,
@@ -896,7 +991,9 @@ impl HsaModel {
         length_m: f64,
     ) -> Vector6<f64> {
         let lin = row.k * delta;
-        let axial = lin[2]; // > 0 tension (top pulled up), < 0 compression
+        // > 0 tension (top pulled up), < 0 compression; the as-built
+        // lattice's pre-stress on the rest path is part of it
+        let axial = lin[2] + row.prestress_n;
         let axial_eff = capped_axial(axial, row.p_cr);
         // Past the cap the extra shortening goes into the buckling mode, not
         // into axial strain of the lattice: it is taken out of the deviation,
@@ -906,6 +1003,8 @@ impl HsaModel {
         let into_mode = (axial_eff - axial) / row.k[(2, 2)];
         d[2] += into_mode;
         let mut out = row.k * d;
+        // the as-built lattice's pre-stress on the rest path
+        out[2] += row.prestress_n;
         // and as the mode grows the buckled lattice's load and torque fall
         // (a cut lattice's plateau lies below its eigenvalue load): along the
         // line to the reference's own buckled equilibrium
@@ -1076,7 +1175,15 @@ impl HsaModel {
         row.rest[2] + slope * (twist_rad - tc)
     }
 
-    /// Zero-load pose of the top at a lattice twist and servo angle: on the
+    /// The axial force the as-built lattice carries on the rest pose of a
+    /// lattice twist [N] (> 0: it pulls; [`GridPoint::prestress_n`],
+    /// interpolated; held beyond the grid).
+    pub fn axial_prestress_n(&self, twist_rad: f64) -> f64 {
+        let (lo, hi) = self.theta_range();
+        self.row_at(twist_rad.clamp(lo, hi)).prestress_n
+    }
+
+    /// Pose of the top on the rest path at a lattice twist and servo angle: on the
     /// axis (up to the drift of a damaged lattice), turned by twist + servo.
     pub fn rest_pose(&self, twist_rad: f64, servo_rad: f64) -> Isometry3<f64> {
         let (lo, hi) = self.theta_range();

@@ -315,11 +315,35 @@ fn the_top_free_measurement_matches_the_condensed_formula() {
     for th in [0.0, 1.0, 2.5] {
         let direct = kz_twist_free(&m.stiffness_at(th));
         let measured = measure_kz(&m, th, true);
-        // the measurement moves along the path, where K changes with twist
+        // With the top free it turns by dtheta as it is pushed by dz; its
+        // deviation from the rest pose of the new twist is dz - z' dtheta
+        // (z' the rest length's rate), the axial torque stays at the holding
+        // torque: k_p dtheta + K_tz (dz - z' dtheta) = 0, with k_p the
+        // holding torque's rate. The axial force then changes by
+        // K_zz (dz - z' dtheta) + fz0' dtheta, fz0' the as-built lattice's
+        // pre-stress rate along the twist (zero at zero twist). The
+        // measurement also moves along the path, where K changes: 5%.
+        let h = 1e-3;
+        let d = |f: &dyn Fn(f64) -> f64| (f(th + h) - f(th - h)) / (2.0 * h);
+        let kp = d(&|t| m.holding_torque_nm(t));
+        let zp = d(&|t| m.rest_length_m(t));
+        let fz0p = d(&|t| m.axial_prestress_n(t));
+        let k = m.stiffness_at(th);
+        let turn = -k[(5, 2)] / (kp - k[(5, 2)] * zp);
+        let want = k[(2, 2)] * (1.0 - zp * turn) + fz0p * turn;
+        let without = k[(2, 2)] * (1.0 - zp * turn);
         assert!(
-            (measured / direct - 1.0).abs() < 0.05,
-            "{th}: {measured} vs {direct}"
+            (measured / want - 1.0).abs() < 0.05,
+            "{th}: {measured} vs {want} (condensed {direct}, without the pre-stress {without})"
         );
+        // the relation without the pre-stress is the condensed formula's
+        assert!(
+            (without / direct - 1.0).abs() < 0.05,
+            "{th}: {without} vs {direct}"
+        );
+        if th > 0.5 {
+            assert!(want / without > 1.05, "{th}: no pre-stress growth to test");
+        }
     }
 }
 
@@ -331,7 +355,16 @@ fn twisted_rest_pose_is_found_on_the_right_turn() {
     let rest = m.rest_pose(th, 0.0);
     let w = m.wrench_quasi_static(&rest, 0.0);
     assert!((w[5] - m.holding_torque_nm(th)).abs() < 1e-9, "{w:?}");
-    assert!(w.fixed_rows::<5>(0).norm() < 1e-6, "{w:?}");
+    // on the rest path only the as-built lattice's pre-stress, which tells
+    // the turns apart as well (2.5 N at 300 deg, 0.06 N at -60 deg)
+    let fz0 = m.axial_prestress_n(th);
+    assert!(
+        fz0 > 10.0 * m.axial_prestress_n(-60f64.to_radians()).abs(),
+        "{fz0}"
+    );
+    assert!((w[2] - fz0).abs() < 1e-6, "{w:?} vs {fz0}");
+    assert!(w.fixed_rows::<2>(0).norm() < 1e-6, "{w:?}");
+    assert!(w.fixed_rows::<2>(3).norm() < 1e-6, "{w:?}");
 }
 
 #[test]
@@ -776,8 +809,14 @@ fn twist_past_the_grid_counts_once() {
     for extra_deg in [5.0f64, 20.0] {
         let th = hi + extra_deg.to_radians();
         let w = m.wrench_quasi_static_near(&m.rest_pose(th, 0.0), 0.0, th);
-        // on the rest path: no axial force, holding torque grows by the end slope
-        assert!(w[2].abs() < 1e-6, "{extra_deg}: Fz {}", w[2]);
+        // on the rest path: the pre-stress of the grid's end (held beyond
+        // it), holding torque grows by the end slope
+        let fz0 = m.axial_prestress_n(hi);
+        assert!(
+            (w[2] - fz0).abs() < 1e-6,
+            "{extra_deg}: Fz {} vs {fz0}",
+            w[2]
+        );
         let want = m.holding_torque_nm(hi) + k_end * extra_deg;
         assert!(
             (w[5] / want - 1.0).abs() < 0.02,

@@ -122,3 +122,55 @@ fn a_pulled_lattice_twists_its_top_as_the_reference_does() {
         }
     }
 }
+
+/// The as-built lattice twisted along the rest path pulls (docs/twin.md
+/// section 16): the reference, twisted there in 30 deg steps from rest,
+/// carries 1.05 N at 180 deg (intact); the production model takes that
+/// pre-stress from the reference, so on the rest path and 4 mm beyond it
+/// (the recordings' pulled poses) the two agree on the axial force, where
+/// the stress-free rebuilt lattice read 0 N on the rest path and about 1 N
+/// short at the pull.
+#[test]
+fn a_twisted_lattice_pulls_on_its_rest_path_as_the_reference_does() {
+    for damage in ["", "VC B6"] {
+        let mut s = HsaSpec::intact(Specimen::Ideal);
+        s.damage = DamageState::parse(damage).unwrap();
+        let m = HsaModel::build(&s).unwrap();
+        let mut r = ReferenceSolver::new(&s).unwrap();
+        let mut reference_rest = 0.0;
+        for step in 1..=6 {
+            let th = (30.0 * step as f64).to_radians();
+            reference_rest = r.solve(&m.rest_pose(th, 0.0), 0.0).unwrap()[2];
+        }
+        let th = std::f64::consts::PI;
+        let rest = m.rest_pose(th, 0.0);
+        let mut pulled = rest;
+        pulled.translation.vector.z += 4e-3;
+        let prod_rest = m.wrench_quasi_static_near(&rest, 0.0, th)[2];
+        let prod_pulled = m.wrench_quasi_static_near(&pulled, 0.0, th)[2];
+        let reference_pulled = r.solve(&pulled, 0.0).unwrap()[2];
+        println!(
+            "{damage:6} 180 deg: rest {prod_rest:.3} / {reference_rest:.3} N, 4 mm {prod_pulled:.3} / {reference_pulled:.3} N"
+        );
+        assert!(
+            reference_rest > 0.3,
+            "{damage}: the reference's pre-stress {reference_rest}"
+        );
+        assert!(
+            (prod_rest - reference_rest).abs() < 0.02,
+            "{damage}: rest {prod_rest} vs {reference_rest}"
+        );
+        // a cut's tension stiffening is the secant to 3 mm (section 13)
+        let tol = if damage.is_empty() { 0.01 } else { 0.04 };
+        assert!(
+            (prod_pulled / reference_pulled - 1.0).abs() < tol,
+            "{damage}: 4 mm {prod_pulled} vs {reference_pulled}"
+        );
+        // without the pre-stress the pull would miss by more than that
+        let stress_free = prod_pulled - prod_rest;
+        assert!(
+            (stress_free / reference_pulled - 1.0).abs() > tol,
+            "{damage}: the test cannot tell: {stress_free} vs {reference_pulled}"
+        );
+    }
+}

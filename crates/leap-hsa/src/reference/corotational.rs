@@ -220,6 +220,36 @@ impl CoElement {
         (fg, Some(0.5 * (kt + kt.transpose())))
     }
 
+    /// Global force (12) and an approximate tangent: the material part
+    /// `B^T k_local B` (with the shallow-arch term of the local law) and the
+    /// axial force's string stiffness, without the rest of the stress part,
+    /// whose second differences make the full tangent six times dearer.
+    /// Iterations with it converge more slowly where the stresses matter,
+    /// but to the same equilibrium (the residual is exact).
+    pub fn force_and_material_tangent(&self, s: &EndState) -> (Vector12, Matrix12) {
+        let d = self.local_deformation(s);
+        let b = self.b_matrix(s);
+        let (fl, kl) = self.local_law(&d);
+        let mut kt = b.transpose() * kl * b;
+        // the string stiffness of the axial force, N / l (I - e e^T) between
+        // the ends' translations: the largest stress term where a cut leaves
+        // members held sideways by their tension alone
+        let chord = s.xb - s.xa;
+        let l = chord.norm();
+        let e = chord / l;
+        let ks = (Matrix3::identity() - e * e.transpose()) * (fl[0] / l);
+        for (i, j, sign) in [
+            (0usize, 0usize, 1.0),
+            (6, 6, 1.0),
+            (0, 6, -1.0),
+            (6, 0, -1.0),
+        ] {
+            let mut blk = kt.fixed_view_mut::<3, 3>(i, j);
+            blk += ks * sign;
+        }
+        (b.transpose() * fl, 0.5 * (kt + kt.transpose()))
+    }
+
     /// The stress part of the tangent for local forces `fl` held fixed:
     /// the shallow-arch term `N l0 eps''` through `B`, plus `sum f_i d''_i`.
     /// At the rest state with `fl` from a linear pre-buckling solution this

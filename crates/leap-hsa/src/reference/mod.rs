@@ -12,6 +12,8 @@
 //! * [`pull`], [`post_buckling`]: the lattice pulled 3 mm and buckled 6 mm
 //!   along its rest path, what the production model's tension and buckling
 //!   laws take from the reference.
+//! * [`prestress`]: the lattice as built twisted along the production
+//!   model's rest path, the axial force it carries there.
 //!
 //! # Boundary condition
 //! As in recordings: the base cap is fixed and the top cap's whole pose is
@@ -30,6 +32,7 @@ pub mod buckling;
 pub mod corotational;
 pub mod newton;
 pub mod post_buckling;
+pub mod prestress;
 pub mod profile;
 pub mod pull;
 pub mod structure;

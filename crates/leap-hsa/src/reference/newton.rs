@@ -117,6 +117,27 @@ fn node_map(st: &Structure, s: &State, i: usize, with_master: bool) -> Map {
 /// the free DOF (linearised rigid link: for the condensed stiffness and the
 /// buckling problem at rest).
 pub fn assemble(st: &Structure, s: &State, tangent: bool, with_master: bool) -> Assembly {
+    let kind = if tangent {
+        TangentKind::Full
+    } else {
+        TangentKind::None
+    };
+    assemble_with(st, s, kind, with_master)
+}
+
+/// Which tangent an assembly builds.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum TangentKind {
+    None,
+    /// Material and stress parts: the consistent tangent.
+    Full,
+    /// The material part alone ([`super::corotational::CoElement::force_and_material_tangent`]).
+    Material,
+}
+
+/// [`assemble`] with a choice of tangent.
+pub fn assemble_with(st: &Structure, s: &State, kind: TangentKind, with_master: bool) -> Assembly {
+    let tangent = kind != TangentKind::None;
     let n = st.n_free + if with_master { 6 } else { 0 };
     let mut residual = vec![0.0; n];
     let mut k = tangent.then(|| {
@@ -134,7 +155,13 @@ pub fn assemble(st: &Structure, s: &State, tangent: bool, with_master: bool) -> 
             ra: s.r[el.a],
             rb: s.r[el.b],
         };
-        let (fg, kt) = el.force_and_tangent(&es, tangent);
+        let (fg, kt) = match kind {
+            TangentKind::Material => {
+                let (f, k) = el.force_and_material_tangent(&es);
+                (f, Some(k))
+            }
+            _ => el.force_and_tangent(&es, tangent),
+        };
         let maps = [
             node_map(st, s, el.a, with_master),
             node_map(st, s, el.b, with_master),
@@ -226,6 +253,28 @@ fn residual_norm(st: &Structure, r: &[f64], opts: &NewtonOptions) -> f64 {
         .fold(0.0, f64::max)
 }
 
+/// The free tangent of `kind` at `s`, factorised; its negative pivots go
+/// into `stats`. A singular one is an error carrying the residual `rn`.
+fn factored_tangent(
+    st: &Structure,
+    s: &State,
+    kind: TangentKind,
+    rn: f64,
+    stats: &mut SolveStats,
+) -> Result<ProfileMatrix, (f64, String)> {
+    let mut k = assemble_with(st, s, kind, false)
+        .tangent
+        .expect("asked for");
+    let neg = k.factor().map_err(|z| {
+        (
+            rn,
+            format!("singular tangent (pivot {} = {:e})", z.row, z.value),
+        )
+    })?;
+    stats.negative_pivots = neg;
+    Ok(k)
+}
+
 /// Newton iterations at fixed boundary; the number of iterations on success.
 pub(crate) fn newton(
     st: &Structure,
@@ -253,16 +302,7 @@ pub(crate) fn newton(
         if it == opts.max_iterations {
             break;
         }
-        let mut k = assemble(st, s, true, false).tangent.expect("asked for");
-        match k.factor() {
-            Ok(neg) => stats.negative_pivots = neg,
-            Err(z) => {
-                return Err((
-                    rn,
-                    format!("singular tangent (pivot {} = {:e})", z.row, z.value),
-                ))
-            }
-        }
+        let k = factored_tangent(st, s, TangentKind::Full, rn, stats)?;
         let mut du: Vec<f64> = asm.residual.iter().map(|v| -v).collect();
         k.solve(&mut du);
         stats.iterations += 1;
@@ -283,6 +323,89 @@ pub(crate) fn newton(
     Err((
         last,
         format!("no convergence in {} iterations", opts.max_iterations),
+    ))
+}
+
+/// An iteration that leaves more than this fraction of the residual makes
+/// [`chord`] refresh its tangent.
+const CHORD_REFRESH_RATIO: f64 = 0.6;
+
+/// Chord (modified Newton) iterations at fixed boundary with a tangent of
+/// `kind`: the factorised tangent in `k` is kept between iterations (and
+/// between calls, if the caller keeps it) and refreshed only when an
+/// iteration removes less than 40% of the residual. The full tangent's
+/// assembly (second differences of every element) costs about six
+/// residuals. The number of iterations on success; the negative pivots of the
+/// last tangent factorised go into `stats` (of the material tangent, when
+/// that is the kind: not a stability check).
+pub(crate) fn chord(
+    st: &Structure,
+    s: &mut State,
+    opts: &NewtonOptions,
+    kind: TangentKind,
+    k: &mut Option<ProfileMatrix>,
+    stats: &mut SolveStats,
+) -> Result<usize, (f64, String)> {
+    let mut first = f64::INFINITY;
+    let mut last = f64::INFINITY;
+    let max_iterations = opts.max_iterations;
+    for it in 0..=max_iterations {
+        let asm = assemble(st, s, false, false);
+        let rn = residual_norm(st, &asm.residual, opts);
+        if !rn.is_finite() {
+            return Err((rn, "the residual is not finite".into()));
+        }
+        if rn <= opts.tol_n {
+            return Ok(it);
+        }
+        if it == 0 {
+            first = rn;
+        } else if rn > DIVERGENCE_FACTOR * first {
+            return Err((
+                rn,
+                format!("the chord iterations diverged (residual {rn:.2e} N)"),
+            ));
+        }
+        if it == max_iterations {
+            break;
+        }
+        if k.is_none() || rn > CHORD_REFRESH_RATIO * last {
+            *k = Some(factored_tangent(st, s, kind, rn, stats)?);
+        }
+        last = rn;
+        let mut du: Vec<f64> = asm.residual.iter().map(|v| -v).collect();
+        k.as_ref().expect("set above").solve(&mut du);
+        stats.iterations += 1;
+        // an increment that would turn a node by more than MAX_SPIN_RAD is
+        // shortened to it (damped), not refused: from a continuation's guess
+        // a cut's free members may need to swing back a long way
+        let spin = st
+            .kind
+            .iter()
+            .filter_map(|k| match *k {
+                NodeKind::Free(r) => Some(Vector3::new(du[r + 3], du[r + 4], du[r + 5]).norm()),
+                _ => None,
+            })
+            .fold(0.0, f64::max);
+        if !spin.is_finite() {
+            return Err((rn, "the increment is not finite".into()));
+        }
+        let scale = if spin > MAX_SPIN_RAD {
+            MAX_SPIN_RAD / spin
+        } else {
+            1.0
+        };
+        for (i, kind) in st.kind.iter().enumerate() {
+            if let NodeKind::Free(r) = *kind {
+                let w = scale * Vector3::new(du[r + 3], du[r + 4], du[r + 5]);
+                s.x[i] += scale * Vector3::new(du[r], du[r + 1], du[r + 2]);
+                s.r[i] = exp_spin(&w) * s.r[i];
+            }
+        }
+    }
+    Err((
+        last,
+        format!("no convergence in {max_iterations} chord iterations"),
     ))
 }
 
