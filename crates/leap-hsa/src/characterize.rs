@@ -96,7 +96,10 @@ pub struct KzAtTwist {
 #[derive(Clone, Debug, Serialize)]
 pub struct LengthAtTwist {
     pub twist_deg: f64,
-    /// Zero-load length along the model's auxetic path.
+    /// Length along the model's auxetic path, the rebuilt lattices' zero-load
+    /// length (the lattice as built still pulls there, by
+    /// [`crate::HsaModel::axial_prestress_n`]; its own free length is shorter
+    /// by that force over its axial stiffness, about 0.24 mm at 180 deg).
     pub length_mm: f64,
     /// Length of the rebuilt lattice (fixed-length links on the unwinding helix).
     pub geometric_length_mm: f64,

@@ -1158,7 +1158,9 @@ impl HsaModel {
         lp.base_wrench(&w)
     }
 
-    /// Zero-load length along the auxetic path at signed lattice twist [m].
+    /// Length of the rest path at signed lattice twist [m]: the zero-load
+    /// length of the lattice rebuilt stress-free there (the lattice as built
+    /// carries [`HsaModel::axial_prestress_n`] at it).
     pub fn rest_length_m(&self, twist_rad: f64) -> f64 {
         let (lo, hi) = self.theta_range();
         let tc = twist_rad.clamp(lo, hi);

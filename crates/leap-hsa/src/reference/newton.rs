@@ -331,9 +331,8 @@ pub(crate) fn newton(
 const CHORD_REFRESH_RATIO: f64 = 0.6;
 
 /// Chord (modified Newton) iterations at fixed boundary with a tangent of
-/// `kind`: the factorised tangent in `k` is kept between iterations (and
-/// between calls, if the caller keeps it) and refreshed only when an
-/// iteration removes less than 40% of the residual. The full tangent's
+/// `kind`: the factorised tangent is kept between iterations and refreshed
+/// only when an iteration removes less than 40% of the residual. The full tangent's
 /// assembly (second differences of every element) costs about six
 /// residuals. The number of iterations on success; the negative pivots of the
 /// last tangent factorised go into `stats` (of the material tangent, when
@@ -343,9 +342,9 @@ pub(crate) fn chord(
     s: &mut State,
     opts: &NewtonOptions,
     kind: TangentKind,
-    k: &mut Option<ProfileMatrix>,
     stats: &mut SolveStats,
 ) -> Result<usize, (f64, String)> {
+    let mut k: Option<ProfileMatrix> = None;
     let mut first = f64::INFINITY;
     let mut last = f64::INFINITY;
     let max_iterations = opts.max_iterations;
@@ -370,7 +369,7 @@ pub(crate) fn chord(
             break;
         }
         if k.is_none() || rn > CHORD_REFRESH_RATIO * last {
-            *k = Some(factored_tangent(st, s, kind, rn, stats)?);
+            k = Some(factored_tangent(st, s, kind, rn, stats)?);
         }
         last = rn;
         let mut du: Vec<f64> = asm.residual.iter().map(|v| -v).collect();

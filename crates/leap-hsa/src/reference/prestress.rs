@@ -140,27 +140,19 @@ fn continuation(
     let mut out = Vec::with_capacity(chain.len());
     for (i, pose) in chain.iter().enumerate() {
         let next = if fast {
-            let mut guess = match &prev {
+            let mut next = match &prev {
                 Some(p) => extrapolate(st, p, &cur),
                 None => helical_guess(st, &rest, pose),
             };
-            st.set_top(&mut guess, pose);
+            st.set_top(&mut next, pose);
             // the material tangent first (an intact lattice converges in
             // 3-5 chord iterations)
-            let mut next = guess.clone();
             let mut stats = SolveStats::default();
             let quick = NewtonOptions {
                 max_iterations: MATERIAL_ITERATIONS,
                 ..opts
             };
-            let material = newton::chord(
-                st,
-                &mut next,
-                &quick,
-                TangentKind::Material,
-                &mut None,
-                &mut stats,
-            );
+            let material = newton::chord(st, &mut next, &quick, TangentKind::Material, &mut stats);
             if material.is_err() {
                 // the material tangent stalls (a cut lattice's members held
                 // by their stress): Newton with the consistent tangent from
