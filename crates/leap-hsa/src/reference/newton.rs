@@ -131,7 +131,9 @@ pub enum TangentKind {
     None,
     /// Material and stress parts: the consistent tangent.
     Full,
-    /// The material part alone ([`super::corotational::CoElement::force_and_material_tangent`]).
+    /// The material part and the axial force's string stiffness, without
+    /// the rest of the stress part
+    /// ([`super::corotational::CoElement::force_and_material_tangent`]).
     Material,
 }
 

@@ -104,7 +104,7 @@ pub fn wrenches_along(
     match continuation(&st, chain, true) {
         Ok(w) => Ok(w),
         Err(_) => continuation(&st, chain, false).map_err(|(i, why)| HsaError::NoEquilibrium {
-            damage: label.clone(),
+            damage: label,
             what: format!("the as-built lattice on the rest path, pose {i} of the twist: {why}"),
         }),
     }
