@@ -11,6 +11,11 @@
 //! layers of `sqrt(T EI)` at the clamps) for large tension, and the P-delta
 //! softening in compression up to the buckling load.
 //!
+//! The production model uses it in compression only: a pulled lattice of
+//! helices is not a solid column, and its end moments are a half to a
+//! quarter of the boundary layers' (docs/twin.md section 17), so in tension
+//! the model takes the reference's own tangent at the pull instead.
+//!
 //! One bending plane, top-end degrees of freedom `(v, theta)` with
 //! `theta = dv/dz`, base clamped: the stiffness is
 //! `[k_vv, -k_vt; -k_vt, k_tt]` with

@@ -51,22 +51,25 @@
 //!   1.05 N at 180 deg): the reference's axial force there
 //!   ([`crate::reference::prestress`], by continuation along the twist at
 //!   every build) is added to the axial load, before the buckling cap.
-//! * Tension stiffening: the axial and twist rows of a pulled lattice gain
-//!   the second-order term `(P / 2) (dK/dP) d`, `dK/dP` the secant of the
-//!   reference's own condensed tangent between rest and a 3 mm pull
+//! * Tension stiffening: a pulled lattice gains the second-order term
+//!   `(P / 2) (dK/dP) d` on its axial and twist deviation, `dK/dP` the secant
+//!   of the reference's own condensed tangent between rest and a 3 mm pull
 //!   ([`crate::reference::pull`]; no fitted factor): a pull straightens the
-//!   helices (the torque grows more slowly than the pull) and turns a cut's
-//!   free members into line with the load (docs/twin.md section 13).
+//!   helices (the torque grows more slowly than the pull), turns a cut's
+//!   free members into line with the load (docs/twin.md section 13) and
+//!   bends a cut lattice pulled straight.
 //! * The axial load on the bending: the load acts along the column's current
 //!   chord, so a pulled HSA pulls its top back toward the axis like a taut
-//!   string and a compressed one pushes it away (P-delta). The exact
-//!   beam-column increments of [`crate::beam_column`] (per bending plane, `EI`
-//!   from the condensed stiffness, on the top's offset and tilt from the base
-//!   axis) are added to the linear load. Checked against the reference
-//!   (`leap sim characterize`): before this, pulled HSAs had a tenth of the
-//!   reference's side forces; the phenomenological bending factors it
-//!   replaces (`1 - 0.9 P/P_cr`, `1 + 0.3 T/P_cr` capped at 1.5) could not
-//!   reach a string's `T/L`.
+//!   string and a compressed one pushes it away (P-delta). Pulled, the
+//!   bending block is the reference's own tangent at the pull, `K + P
+//!   dK/dP`, on the top's offset and tilt from the base axis (docs/twin.md
+//!   section 17: the beam-column of a uniform column put two to four times
+//!   the reference's moment on a pulled top); compressed, the exact
+//!   beam-column increments of [`crate::beam_column`] (per bending plane,
+//!   `EI` from the condensed stiffness). Before either, pulled HSAs had a
+//!   tenth of the reference's side forces; the phenomenological bending
+//!   factors they replace (`1 - 0.9 P/P_cr`, `1 + 0.3 T/P_cr` capped at 1.5)
+//!   could not reach a string's `T/L`.
 //! * Not modelled: the side forces and cap moments of the buckled state
 //!   (the reference's buckled lattice pushes sideways by up to a fifth of the
 //!   axial load, in a direction its imperfections and the hand's motion
@@ -111,6 +114,8 @@ pub const PRONY_TAU_S: [f64; 3] = [0.3, 3.0, 30.0];
 pub const PRONY_FRACTION: [f64; 3] = [0.12, 0.10, 0.10];
 /// Compressive load (fraction of P_cr) where softening starts.
 const BUCKLE_ONSET: f64 = 0.6;
+/// The top's bending degrees of freedom `[ux, uy, wx, wy]` in the 6-vector.
+const BENDING_DOF: [usize; 4] = [0, 1, 3, 4];
 /// Shortening taken into the buckling mode over which the load and torque
 /// follow the line to the reference's buckled point [m], about 8.5 mm of
 /// shortening: the depth the line was checked against the reference to (8
@@ -636,8 +641,8 @@ impl HsaModel {
     /// The as-built lattice's axial pre-stress on the rest path
     /// ([`reference::prestress`]): the reference's axial force at every grid
     /// twist's rest pose, by continuation from rest (both directions at
-    /// once), less the production model's there (zero up to the
-    /// beam-column's share), interpolated on the fine table like the
+    /// once), less the production model's there (zero up to the chord
+    /// law's share), interpolated on the fine table like the
     /// stiffness, and added to the axial load before the buckling cap (a
     /// pre-tensioned lattice takes more shortening to buckle).
     ///
@@ -1015,25 +1020,39 @@ impl HsaModel {
         let axial_eff = axial_eff + post[0];
         // In tension the pull changes the lattice itself (the struts turn into
         // line with it, a cut's free members first): the second-order term
-        // `w = K d + (P / 2) (dK/dP) d` of the axial and twist rows, with
+        // `w = K d + (P / 2) (dK/dP) d` of the axial and twist columns, with
         // `dK/dP` the reference's own secant between rest and a 3 mm pull
-        // (docs/twin.md section 13). The bending rows' change with the load
-        // is the beam-column's below.
-        let tension = if axial > 0.0 {
+        // (docs/twin.md section 13), in every row: a cut lattice pulled
+        // straight bends (its bending rows couple to the pull).
+        if axial > 0.0 {
             let s = &row.pull_stiffening;
-            out[5] += 0.5 * axial * (s[(5, 2)] * d[2] + s[(5, 5)] * d[5]);
-            let extra = 0.5 * axial * (s[(2, 2)] * d[2] + s[(2, 5)] * d[5]);
-            out[2] += extra;
-            axial + extra
-        } else {
-            axial
-        };
-        let axial_eff = if axial > 0.0 { tension } else { axial_eff };
-        // The axial load P (tension > 0) acts on the column's bending along
+            let mut tension = axial;
+            for i in 0..6 {
+                let w = 0.5 * axial * (s[(i, 2)] * d[2] + s[(i, 5)] * d[5]);
+                out[i] += w;
+                if i == 2 {
+                    tension += w;
+                }
+            }
+            // The bending block at the pulled lattice's own tangent, `K +
+            // P dK/dP`, on where the top is relative to the base axis (the
+            // load acts along the current chord, so a pulled HSA pulls its
+            // top back like a taut string). The beam-column of a uniform
+            // column it replaces put two to four times the reference's
+            // moment on a pulled top (docs/twin.md section 17).
+            let [x, y, rx, ry] = *chord;
+            let c = [x, y, 0.0, rx, ry, 0.0];
+            for i in BENDING_DOF {
+                let sc: f64 = BENDING_DOF.iter().map(|&j| s[(i, j)] * c[j]).sum();
+                out[i] += tension * sc;
+            }
+            return out;
+        }
+        // In compression the load P < 0 acts on the column's bending along
         // its current chord: exact beam-column increments
         // ([`crate::beam_column`]) on where the top is relative to the base
         // axis, per bending plane (x with ry, y with -rx), EI of the plane
-        // from the condensed stiffness.
+        // from the condensed stiffness (P-delta up to the buckling cap).
         let [x, y, rx, ry] = *chord;
         let l = length_m;
         let k = &row.k;

@@ -131,10 +131,13 @@ fn condensation_matches_full_solve_and_wrenches_balance() {
 #[test]
 fn model_wrench_balances_the_load_on_the_top() {
     // For a small deviation from rest the model's base wrench equals the
-    // condensed stiffness load on the top, moved to the base origin.
+    // condensed stiffness load on the top, moved to the base origin. (Small
+    // enough that the pull's stiffening of the bending rows, second order
+    // and about 0.05% of the moment here for this cut lattice, stays within
+    // the tolerance.)
     let m = model("VC C2");
     let rest = m.rest_pose(0.0, 0.0);
-    let delta = Vector6::new(2e-6, -1e-6, 3e-6, 1e-4, 2e-4, -1e-4);
+    let delta = Vector6::new(2e-7, -1e-7, 3e-7, 1e-5, 2e-5, -1e-5);
     let p = rest.translation.vector + Vector3::new(delta[0], delta[1], delta[2]);
     let r = UnitQuaternion::from_scaled_axis(Vector3::new(delta[3], delta[4], delta[5]))
         * rest.rotation;

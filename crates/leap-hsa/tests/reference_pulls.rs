@@ -174,3 +174,51 @@ fn a_twisted_lattice_pulls_on_its_rest_path_as_the_reference_does() {
         );
     }
 }
+
+/// A pulled HSA whose top the hand also moves sideways and tilts (the
+/// recordings' pulled poses: 4.3 mm up, about 2 mm over, 2 deg of tilt) bends
+/// as the reference's pulled lattice does (docs/twin.md section 17): the
+/// bending rows take the reference's own tangent at the pull (moment error
+/// 40% intact, 13% cut; side force 3% and 9%). The beam-column of a uniform
+/// column that they replace missed the base moment by 157% of it (intact)
+/// and, for the cut lattice, by 52%, its side force by 41%.
+#[test]
+fn a_pulled_lattice_bends_as_the_reference_does() {
+    for (damage, tol) in [("", 0.5), ("VC B6", 0.15)] {
+        let mut s = HsaSpec::intact(Specimen::Ideal);
+        s.damage = DamageState::parse(damage).unwrap();
+        let m = HsaModel::build(&s).unwrap();
+        let mut r = ReferenceSolver::new(&s).unwrap();
+        // along the twist from rest, as the reference reaches the twisted
+        // lattice (section 16), then the pulled, offset, tilted pose
+        for step in 1..=6 {
+            r.solve(&m.rest_pose((30.0 * step as f64).to_radians(), 0.0), 0.0)
+                .unwrap();
+        }
+        let th = std::f64::consts::PI;
+        let mut pose = m.rest_pose(th, 0.0);
+        pose.translation.vector += nalgebra::Vector3::new(1.8e-3, 0.1e-3, 4.3e-3);
+        pose.rotation =
+            nalgebra::UnitQuaternion::from_scaled_axis(nalgebra::Vector3::new(0.01, 0.032, 0.0))
+                * pose.rotation;
+        let prod = m.wrench_quasi_static_near(&pose, 0.0, th);
+        let reference = r.solve(&pose, 0.0).unwrap();
+        println!(
+            "{damage:6} production {:?}\n       reference  {:?}",
+            prod.as_slice(),
+            reference.as_slice()
+        );
+        // the pull itself, and the side force of the string the pulled lattice is
+        assert!((prod[2] / reference[2] - 1.0).abs() < 0.03, "{damage}: fz");
+        let (fp, fr) = (prod.fixed_rows::<2>(0), reference.fixed_rows::<2>(0));
+        assert!(
+            (fp - fr).norm() < 0.1 * fr.norm(),
+            "{damage}: side force {fp:?} vs {fr:?}"
+        );
+        let (mp, mr) = (prod.fixed_rows::<2>(3), reference.fixed_rows::<2>(3));
+        assert!(
+            (mp - mr).norm() < tol * mr.norm(),
+            "{damage}: base moment {mp:?} N m vs the reference's {mr:?}"
+        );
+    }
+}

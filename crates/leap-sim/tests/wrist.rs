@@ -112,10 +112,14 @@ fn equilibrium_balances_weight_payload_and_external_load() {
         }
     }
     assert!(close(&sum, &eq.base_wrench, 1e-9, 1e-10));
-    // The load moved the platform away from the rigid pose, by a plausible amount.
+    // The load moved the platform away from the rigid pose, by a plausible
+    // amount: mostly sideways, 8.5 mm with the beam-column's bending of the
+    // pulled HSAs, 10.4 mm with the reference's own pulled tangent (softer
+    // than a uniform column's string term; docs/twin.md section 17); less
+    // than the wrist's 17 mm range of motion in x.
     let rigid = m.forward_kinematics_rigid(&servo).unwrap();
     let sag = (eq.t_base_platform.translation.vector - rigid.translation.vector).norm();
-    assert!(sag > 1e-5 && sag < 0.01, "deflection {sag} m");
+    assert!(sag > 1e-5 && sag < 0.015, "deflection {sag} m");
 }
 
 #[test]

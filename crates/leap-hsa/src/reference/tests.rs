@@ -387,7 +387,9 @@ fn the_axial_load_moves_the_top_sideways_as_in_the_reference() {
     // (about 1 N, two thirds of the buckling load: the column pushes the top
     // further out, P-delta). Measured 2026-12-17: pulled, production
     // 0.0572 N, reference 0.0545 N; pushed, -0.0062 N and -0.0119 N (before
-    // the chord law: 0.011 N pulled, about +0.006 N pushed).
+    // the chord law: 0.011 N pulled, about +0.006 N pushed). Pulled, the
+    // bending is now the reference's own tangent at the pull (docs/twin.md
+    // section 17), whose side stiffness is the same string's.
     let spec = HsaSpec::intact(Specimen::Seeded(3));
     let model = HsaModel::build(&spec).unwrap();
     let rest = model.rest_pose(0.0, 0.0);
