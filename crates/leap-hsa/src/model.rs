@@ -43,9 +43,10 @@
 //!   360 deg, where the struts' own modes come first. The shortening past the
 //!   cap goes into the buckling mode: it is taken out of the deviation, so
 //!   the rows coupled to the axial one (the twist torque) saturate with it.
-//!   As the mode grows, the load and the torque fall along the line to the
-//!   reference's own buckled equilibrium at 6 mm
-//!   ([`crate::reference::post_buckling`], at the eigenproblem's twists).
+//!   As the mode grows, the load and the torque fall along the lines through
+//!   the reference's own buckled equilibria at 6 and 16 mm, the second
+//!   followed on from the first ([`crate::reference::post_buckling`], at the
+//!   eigenproblem's twists), held beyond 20 mm into the mode.
 //! * Pre-stress: the lattice as built is not a perfect mechanism, so twisted
 //!   onto the rest path of the rebuilt lattices it already pulls (intact,
 //!   1.05 N at 180 deg): the reference's axial force there
@@ -117,12 +118,12 @@ const BUCKLE_ONSET: f64 = 0.6;
 /// The top's bending degrees of freedom `[ux, uy, wx, wy]` in the 6-vector.
 const BENDING_DOF: [usize; 4] = [0, 1, 3, 4];
 /// Shortening taken into the buckling mode over which the load and torque
-/// follow the line to the reference's buckled point [m], about 8.5 mm of
-/// shortening: the depth the line was checked against the reference to (8
-/// mm, docs/twin.md section 15), and a little more; deeper they are held (a
-/// line carried to tens of mm would turn the torque's sign, which nothing
-/// here has checked).
-const POST_BUCKLING_RANGE_M: f64 = 8.0e-3;
+/// follow the lines through the reference's two buckled points [m], about
+/// 20.5 mm of shortening: the deepest a buckling move of the default motion
+/// goes (20 mm), to which the reference was checked (docs/twin.md section
+/// 18); deeper they are held (nothing here has checked the lattice further,
+/// where the struts of a real one start to touch).
+const POST_BUCKLING_RANGE_M: f64 = 20.0e-3;
 /// Twist spacing of the buckling eigenproblems [deg] (a multiple of
 /// [`GRID_STEP_DEG`] that divides the grid's span; the load changes by about
 /// 10% per 90 deg, and each eigenproblem costs about 15 ms).
@@ -152,8 +153,9 @@ struct Row {
     p_cr: f64,
     /// dK/dP in tension (see [`GridPoint::pull_stiffening_per_n`]).
     pull_stiffening: Matrix6<f64>,
-    /// See [`GridPoint::post_buckling_rate`].
-    post_buckling: [f64; 2],
+    /// [`GridPoint::post_buckling_rate`], [`GridPoint::post_buckling_knot_m`],
+    /// [`GridPoint::deep_post_buckling_rate`].
+    post_buckling: [f64; 5],
     /// See [`GridPoint::prestress_n`].
     prestress_n: f64,
 }
@@ -199,6 +201,15 @@ pub struct GridPoint {
     /// the buckling load;
     /// from the nearest twist that has one where the reference found none.
     pub post_buckling_rate: [f64; 2],
+    /// Shortening taken into the mode at the reference's first buckled
+    /// point [m], where the rate changes to [`GridPoint::deep_post_buckling_rate`].
+    pub post_buckling_knot_m: f64,
+    /// The rate beyond the knot, `[N/m, N m/m]`: the line on to the
+    /// reference's buckled equilibrium at 16 mm
+    /// ([`reference::post_buckling::DEEP_SHORTENING_M`]), from the nearest
+    /// twist that has one where the reference did not reach it, the first
+    /// rate where none did.
+    pub deep_post_buckling_rate: [f64; 2],
     /// The axial force the as-built lattice carries on this rest pose beyond
     /// what the rebuilt one does [N] (> 0: it pulls; reference minus
     /// production, [`reference::prestress`]).
@@ -348,41 +359,82 @@ fn capped_axial(axial: f64, p_cr: f64) -> f64 {
     }
 }
 
-/// `[axial, twist]` rate of each coarse grid point (every `every`-th of
-/// `grid`, `coarse` its buckling): the slope that carries the production
-/// model's capped load at the reference's buckled shortening onto the
-/// reference's own buckled wrench there, per metre of shortening taken into
-/// the mode. A point whose buckled solve failed takes its nearest neighbour's.
+/// `[axial, twist]` rates of each coarse grid point (every `every`-th of
+/// `grid`, `coarse` its buckling) and where they change: `[axial rate,
+/// twist rate, knot, deep axial rate, deep twist rate]`. The first rate
+/// carries the production model's capped load at the reference's first
+/// buckled shortening onto the reference's own buckled wrench there, per
+/// metre of shortening taken into the mode (the knot: how much that is);
+/// the deep rate carries it on from there to the reference's wrench at
+/// [`reference::post_buckling::DEEP_SHORTENING_M`]. A point whose buckled
+/// solve failed takes its nearest neighbour's rates; one whose deep solve
+/// failed, its nearest neighbour's deep rate, or its own first rate where no
+/// point has one.
 fn post_buckling_rates(
     grid: &[GridPoint],
     every: usize,
     coarse: &[reference::buckling::Buckling],
-) -> Vec<[f64; 2]> {
-    let own: Vec<Option<[f64; 2]>> = coarse
+) -> Vec<[f64; 5]> {
+    // the production model's pure compression by `s` at a grid point (no
+    // bending offset, so the beam-column adds nothing): shortening into the
+    // mode and the deviation left in the axial DOF
+    let compressed = |k: &Matrix6<f64>, p_cr: f64, s: f64| {
+        let axial = -k[(2, 2)] * s;
+        let into_mode = (capped_axial(axial, p_cr) - axial) / k[(2, 2)];
+        (into_mode, -s + into_mode)
+    };
+    let own: Vec<Option<[f64; 3]>> = coarse
         .iter()
         .enumerate()
         .map(|(j, b)| {
             let (s_b, w) = b.buckled?;
             let k = &grid[j * every].k;
-            // the production model's pure compression by s_b at this twist
-            // (no bending offset, so the beam-column adds nothing)
-            let axial = -k[(2, 2)] * s_b;
-            let into_mode = (capped_axial(axial, b.critical_load_n) - axial) / k[(2, 2)];
-            let d2 = -s_b + into_mode;
+            let (into_mode, d2) = compressed(k, b.critical_load_n, s_b);
             let rate = [
                 (w[2] - k[(2, 2)] * d2) / into_mode,
                 (w[5] - k[(5, 2)] * d2) / into_mode,
+                into_mode,
             ];
             (into_mode > 0.0 && rate.iter().all(|v| v.is_finite())).then_some(rate)
         })
         .collect();
+    let nearest = |j: usize, has: &dyn Fn(usize) -> bool| {
+        (0..coarse.len())
+            .flat_map(|d| [j.checked_sub(d), Some(j + d)])
+            .flatten()
+            .find(|&i| i < coarse.len() && has(i))
+    };
+    let first: Vec<[f64; 3]> = (0..own.len())
+        .map(|j| {
+            nearest(j, &|i| own[i].is_some())
+                .and_then(|i| own[i])
+                .unwrap_or([0.0; 3])
+        })
+        .collect();
+    let deep_own: Vec<Option<[f64; 2]>> = coarse
+        .iter()
+        .enumerate()
+        .map(|(j, b)| {
+            own[j]?;
+            let (s_d, w) = b.deep_buckled?;
+            let k = &grid[j * every].k;
+            let [rz, rt, knot] = first[j];
+            let (into_mode, d2) = compressed(k, b.critical_load_n, s_d);
+            let deeper = into_mode - knot;
+            let rate = [
+                (w[2] - k[(2, 2)] * d2 - rz * knot) / deeper,
+                (w[5] - k[(5, 2)] * d2 - rt * knot) / deeper,
+            ];
+            (deeper > 0.0 && rate.iter().all(|v| v.is_finite())).then_some(rate)
+        })
+        .collect();
     (0..own.len())
         .map(|j| {
-            (0..own.len())
-                .flat_map(|d| [j.checked_sub(d), Some(j + d)])
-                .flatten()
-                .find_map(|i| own.get(i).copied().flatten())
-                .unwrap_or([0.0; 2])
+            let [rz, rt, knot] = first[j];
+            let [dz, dt] = nearest(j, &|i| deep_own[i].is_some())
+                .and_then(|i| deep_own[i])
+                .unwrap_or([rz, rt]);
+            [rz, rt, knot, dz, dt]
         })
         .collect()
 }
@@ -491,6 +543,8 @@ impl HsaModel {
                 p_cr: f64::NAN,
                 pull_stiffening_per_n: Matrix6::repeat(f64::NAN),
                 post_buckling_rate: [f64::NAN; 2],
+                post_buckling_knot_m: f64::NAN,
+                deep_post_buckling_rate: [f64::NAN; 2],
                 prestress_n: 0.0,
             });
         }
@@ -516,15 +570,17 @@ impl HsaModel {
                     .collect()
             })
             .collect();
-        let coarse_post: Vec<[f64; 2]> = post_buckling_rates(&grid, every, &coarse);
-        let coarse_post_col = |e: usize| -> Vec<f64> { coarse_post.iter().map(|c| c[e]).collect() };
-        let (post_z, post_t) = (coarse_post_col(0), coarse_post_col(1));
+        let coarse_post: Vec<[f64; 5]> = post_buckling_rates(&grid, every, &coarse);
+        let coarse_post_cols: [Vec<f64>; 5] =
+            std::array::from_fn(|e| coarse_post.iter().map(|c| c[e]).collect());
         for (i, g) in grid.iter_mut().enumerate() {
             g.p_cr = catmull(&coarse_pcr, i as f64 / every as f64);
-            g.post_buckling_rate = [
-                catmull(&post_z, i as f64 / every as f64),
-                catmull(&post_t, i as f64 / every as f64),
-            ];
+            let [rz, rt, knot, dz, dt] = coarse_post_cols
+                .each_ref()
+                .map(|c| catmull(c, i as f64 / every as f64));
+            g.post_buckling_rate = [rz, rt];
+            g.post_buckling_knot_m = knot;
+            g.deep_post_buckling_rate = [dz, dt];
             g.pull_stiffening_per_n = Matrix6::from_fn(|r, c| {
                 catmull(&coarse_stiff_k[r * 6 + c], i as f64 / every as f64)
             });
@@ -542,9 +598,12 @@ impl HsaModel {
             .collect();
         let kp = col(&|g: &GridPoint| g.path_stiffness);
         let pcr = col(&|g: &GridPoint| g.p_cr);
-        let post: [Vec<f64>; 2] = [
+        let post: [Vec<f64>; 5] = [
             col(&|g: &GridPoint| g.post_buckling_rate[0]),
             col(&|g: &GridPoint| g.post_buckling_rate[1]),
+            col(&|g: &GridPoint| g.post_buckling_knot_m),
+            col(&|g: &GridPoint| g.deep_post_buckling_rate[0]),
+            col(&|g: &GridPoint| g.deep_post_buckling_rate[1]),
         ];
         let skcols: Vec<Vec<f64>> = (0..36)
             .map(|e| col(&|g: &GridPoint| g.pull_stiffening_per_n[(e / 6, e % 6)]))
@@ -562,7 +621,7 @@ impl HsaModel {
                 hold_torque: 0.0,
                 path_energy: 0.0,
                 p_cr: at(&pcr, theta).max(1e-6),
-                post_buckling: [at(&post[0], theta), at(&post[1], theta)],
+                post_buckling: post.each_ref().map(|c| at(c, theta)),
                 prestress_n: 0.0,
                 pull_stiffening: {
                     let sk = Matrix6::from_fn(|r, c| at(&skcols[r * 6 + c], theta));
@@ -741,10 +800,9 @@ impl HsaModel {
             path_energy: a.path_energy + t * (b.path_energy - a.path_energy),
             p_cr: a.p_cr + t * (b.p_cr - a.p_cr),
             pull_stiffening: a.pull_stiffening + (b.pull_stiffening - a.pull_stiffening) * t,
-            post_buckling: [
-                a.post_buckling[0] + t * (b.post_buckling[0] - a.post_buckling[0]),
-                a.post_buckling[1] + t * (b.post_buckling[1] - a.post_buckling[1]),
-            ],
+            post_buckling: std::array::from_fn(|e| {
+                a.post_buckling[e] + t * (b.post_buckling[e] - a.post_buckling[e])
+            }),
             prestress_n: a.prestress_n + t * (b.prestress_n - a.prestress_n),
         }
     }
@@ -1012,9 +1070,11 @@ impl HsaModel {
         out[2] += row.prestress_n;
         // and as the mode grows the buckled lattice's load and torque fall
         // (a cut lattice's plateau lies below its eigenvalue load): along the
-        // line to the reference's own buckled equilibrium
+        // lines through the reference's own buckled equilibria
+        let [rz, rt, knot, deep_z, deep_t] = row.post_buckling;
         let along = into_mode.min(POST_BUCKLING_RANGE_M);
-        let post = [row.post_buckling[0] * along, row.post_buckling[1] * along];
+        let (first, deeper) = (along.min(knot), (along - knot).max(0.0));
+        let post = [rz * first + deep_z * deeper, rt * first + deep_t * deeper];
         out[2] += post[0];
         out[5] += post[1];
         let axial_eff = axial_eff + post[0];

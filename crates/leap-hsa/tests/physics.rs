@@ -585,14 +585,20 @@ fn compression_softens_and_saturates() {
     assert!(last < 0.5 * first, "secant {last} at 5 mm against {first}");
     // ... and the load saturates at the lattice's buckling load (within 2%
     // at 1.5 mm), then falls slowly along the reference's buckled branch (to
-    // 91% of it at 8 mm, as the reference's untwisted intact lattice: 1.344
-    // against 1.470 N, docs/twin.md section 14); past the depth checked
-    // against the reference it is held.
+    // 91% of it at 8 mm and 86% at 16 mm, as the reference's untwisted
+    // intact lattice: 1.344 and 1.262 against 1.470 N, docs/twin.md sections
+    // 14 and 18); past the depth checked against the reference (20 mm into
+    // the mode) it is held.
     let near = fz(-1.5e-3);
     assert!((-near / p_cr - 1.0).abs() < 0.02, "{near} vs {p_cr}");
     let at_8mm = fz(-8e-3);
     assert!((-at_8mm / p_cr - 0.914).abs() < 0.02, "{at_8mm} vs {p_cr}");
-    let (deep, deeper) = (fz(-0.01), fz(-0.02));
+    let at_16mm = fz(-16e-3);
+    assert!(
+        (-at_16mm / p_cr - 0.858).abs() < 0.02,
+        "{at_16mm} vs {p_cr}"
+    );
+    let (deep, deeper) = (fz(-0.022), fz(-0.03));
     assert!((deeper / deep - 1.0).abs() < 1e-3, "{deeper} vs {deep}");
     // tension keeps its linear stiffness to first order (an intact
     // lattice's axial stiffness changes by 0.2% per mm of pull untwisted:

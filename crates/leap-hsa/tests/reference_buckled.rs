@@ -2,7 +2,8 @@
 //! answered by the production model and by the nonlinear reference
 //! (docs/twin.md sections 14 and 15): deep on the buckled branch the
 //! reference's load and twist torque fall with the shortening, and the
-//! production model's cap follows them from the reference's buckled point.
+//! production model's cap follows them through the reference's two buckled
+//! points (6 and 16 mm).
 
 use leap_hsa::reference::ReferenceSolver;
 use leap_hsa::*;
@@ -42,18 +43,48 @@ fn compress(
 fn a_buckled_lattice_sheds_load_and_torque_as_the_reference_does() {
     for damage in ["", "B C0"] {
         for (e, (p, r)) in [3.0, 8.0].iter().zip(compress(damage, &[3.0, 8.0])) {
-            assert!(
-                (p[5] / r[5] - 1.0).abs() < 0.04,
-                "{damage:?} at {e} mm: tz {} N m vs reference {} N m",
-                p[5],
-                r[5]
-            );
-            assert!(
-                (p[2] / r[2] - 1.0).abs() < 0.03,
-                "{damage:?} at {e} mm: fz {} N vs reference {} N",
-                p[2],
-                r[2]
-            );
+            assert_follows(damage, *e, &p, &r, 0.04 * r[5].abs());
         }
     }
+}
+
+/// Deeper, where the default motion's buckling moves go (14-20 mm), the
+/// reference's intact torque goes on falling, from 2.79 mN m at 8 mm to 2.17
+/// at 12 mm and 1.19 at 18 mm, while its load falls by under 1% per mm; a
+/// law held beyond 8.5 mm (the previous production model) is 0.60 and 1.58
+/// mN m over there. The production model, through the reference's second
+/// buckled point at 16 mm (followed on from the first, not from rest), keeps
+/// within 0.1 mN m of the reference's torque (3% of the cap's) and 3% of its
+/// load, intact and burned; 12 and 18 mm are neither of its points.
+#[test]
+fn deep_in_the_buckled_range_load_and_torque_go_on_falling_as_the_reference_does() {
+    let depths = [8.0, 12.0, 18.0];
+    for damage in ["", "B C0"] {
+        for (e, (p, r)) in depths.iter().zip(compress(damage, &depths)).skip(1) {
+            assert_follows(damage, *e, &p, &r, 1e-4);
+        }
+    }
+}
+
+/// The production wrench `p` follows the reference's `r` at `e_mm` of
+/// shortening: the twist torque within `tz_tol_nm`, the load within 3%.
+fn assert_follows(
+    damage: &str,
+    e_mm: f64,
+    p: &nalgebra::Vector6<f64>,
+    r: &nalgebra::Vector6<f64>,
+    tz_tol_nm: f64,
+) {
+    assert!(
+        (p[5] - r[5]).abs() < tz_tol_nm,
+        "{damage:?} at {e_mm} mm: tz {} N m vs reference {} N m",
+        p[5],
+        r[5]
+    );
+    assert!(
+        (p[2] / r[2] - 1.0).abs() < 0.03,
+        "{damage:?} at {e_mm} mm: fz {} N vs reference {} N",
+        p[2],
+        r[2]
+    );
 }

@@ -45,6 +45,11 @@ pub struct Buckling {
     /// (structure frame, about the base origin); `None` where no guess from
     /// the mode reached one ([`post_buckling::buckled_wrench`]).
     pub buckled: Option<(f64, Vector6<f64>)>,
+    /// The same branch followed on to
+    /// [`post_buckling::DEEP_SHORTENING_M`]: shortening [m] and base wrench;
+    /// `None` where there is no first point or a step found no stable
+    /// equilibrium.
+    pub deep_buckled: Option<(f64, Vector6<f64>)>,
 }
 
 impl ReferenceSolver {
@@ -284,7 +289,7 @@ pub(crate) fn finish(
     let lambda = 1.0 / mu;
     let pull_stiffening_per_n =
         pull::secant_rate(st, &problem.axial_unit, &problem.k_rest).map_err(err)? / problem.p1;
-    let buckled = post_buckling::buckled_wrench(st, problem, phi, lambda).ok();
+    let branch = post_buckling::buckled_wrench(st, problem, phi, lambda).ok();
     // where the mode's translations peak
     let (mut best, mut z_best) = (0.0, 0.0);
     for (i, k) in st.kind.iter().enumerate() {
@@ -301,7 +306,8 @@ pub(crate) fn finish(
         critical_shortening_m: lambda,
         mode_peak_height: z_best / st.top_master.z,
         pull_stiffening_per_n,
-        buckled,
+        buckled: branch.map(|b| b.first),
+        deep_buckled: branch.and_then(|b| b.deep),
     })
 }
 
