@@ -67,8 +67,127 @@ fn stability_functions(u: f64, tension: bool) -> (f64, f64) {
     }
 }
 
+/// How much longer than its chord the clamped column's centreline is
+/// [m] (its bowing, `1/2 int w'^2`), when its ends leave the chord at
+/// `theta_base` and `theta_top` [rad] in one bending plane, under the axial
+/// load `p_n` (tension > 0; a compressive or zero load is taken as none).
+///
+/// Why: a top moved sideways on the circle of its chord, or tilted, bends
+/// the column, and a bent column is longer than its chord, so at a given
+/// chord the lattice is stretched and pulls (the reference's intact lattice
+/// swung 10 mm at constant chord pulls with 0.38 N; docs/twin.md section
+/// 19). Under tension the bend gathers into boundary layers at the clamps
+/// and the bowing falls, which keeps the pull it causes bounded; the shape
+/// is the exact one of the tensioned beam (`EI w'''' = P w''`), in closed
+/// form.
+pub fn bowing_m(theta_base: f64, theta_top: f64, p_n: f64, ei_nm2: f64, length_m: f64) -> f64 {
+    let l = length_m;
+    // the part with equal end slopes (an S about the chord's midpoint) and
+    // the part with opposite ones (an arch): by parity they do not mix
+    let (s, d) = (
+        0.5 * (theta_base + theta_top),
+        0.5 * (theta_base - theta_top),
+    );
+    let cubic = l / 30.0 * (3.0 * s * s + 5.0 * d * d);
+    if !(ei_nm2 > 0.0 && l > 0.0 && p_n.is_finite() && p_n > 0.0) {
+        return cubic;
+    }
+    let k = (p_n / ei_nm2).sqrt();
+    // half the load parameter, on x in [-L/2, L/2]; beyond 300 the bend
+    // lives in boundary layers far thinner than the column
+    let h = (0.5 * k * l).min(300.0);
+    if h < 1e-3 {
+        return cubic;
+    }
+    let k = 2.0 * h / l;
+    let e = h.exp();
+    let (sh, ch) = (0.5 * (e - 1.0 / e), 0.5 * (e + 1.0 / e));
+    // S: w = c1 x + c3 sinh(k x), w(L/2) = 0, w'(L/2) = s
+    let c3 = s / (k * ch - 2.0 * sh / l);
+    let c1 = -2.0 * c3 * sh / l;
+    let s_part = c1 * c1 * l + 4.0 * c1 * c3 * sh + c3 * c3 * k * (h + sh * ch);
+    // arch: w = c0 + c2 cosh(k x), w'(-L/2) = d, w'(L/2) = -d
+    let c2 = -d / (k * sh);
+    let d_part = c2 * c2 * k * (sh * ch - h);
+    0.5 * (s_part + d_part)
+}
+
 #[cfg(test)]
 mod tests {
+    /// The bowing is half the integral of the slope squared of the exact
+    /// shape: the unloaded cubic's closed form, and under tension a
+    /// finite-difference minimum of the beam's energy `int EI w''^2 + P w'^2`
+    /// solved apart.
+    #[test]
+    fn bowing_meets_the_cubic_unloaded_and_a_finite_difference_solve_under_tension() {
+        let (l, ei) = (0.068, 2.8e-4);
+        for (a, b) in [(-0.15, -0.15), (-0.15, 0.15), (0.0, 0.2), (0.1, -0.05)] {
+            let cubic = l / 30.0 * (2.0 * a * a - a * b + 2.0 * b * b);
+            assert!((bowing_m(a, b, 0.0, ei, l) - cubic).abs() < 1e-15);
+            assert!((bowing_m(a, b, 1e-9, ei, l) / cubic - 1.0).abs() < 1e-4);
+            for p in [0.1, 1.0, 10.0, 100.0] {
+                let fd = bowing_by_finite_differences(a, b, p, ei, l, 2000);
+                let got = bowing_m(a, b, p, ei, l);
+                assert!(
+                    (got / fd - 1.0).abs() < 5e-3,
+                    "({a}, {b}) at {p} N: {got} vs {fd}"
+                );
+                // tension gathers the bend at the clamps: less bowing
+                assert!(
+                    got < cubic,
+                    "({a}, {b}) at {p} N: {got} vs unloaded {cubic}"
+                );
+            }
+        }
+    }
+
+    /// `w` at n + 1 nodes with `w_0 = w_n = 0` and the end slopes held
+    /// through ghost nodes; the discrete energy's minimum by a dense solve.
+    fn bowing_by_finite_differences(a: f64, b: f64, p: f64, ei: f64, l: f64, n: usize) -> f64 {
+        let h = l / n as f64;
+        let m = n - 1;
+        let mut k = nalgebra::DMatrix::<f64>::zeros(m, m);
+        let mut f = nalgebra::DVector::<f64>::zeros(m);
+        let idx =
+            |j: isize| -> Option<usize> { (j >= 1 && j <= m as isize).then(|| j as usize - 1) };
+        // adds weight (sum_j c_j w_j + constant)^2 to the energy
+        let mut add_sq = |terms: &[(isize, f64)], constant: f64, weight: f64| {
+            for &(j1, c1) in terms {
+                if let Some(r) = idx(j1) {
+                    for &(j2, c2) in terms {
+                        if let Some(c) = idx(j2) {
+                            k[(r, c)] += weight * c1 * c2;
+                        }
+                    }
+                    f[r] -= weight * c1 * constant;
+                }
+            }
+        };
+        let last = n as isize;
+        for i in 0..=last {
+            // curvature at node i; ghosts w_-1 = w_1 - 2 h a, w_n+1 = w_n-1 + 2 h b
+            let (terms, constant, w) = if i == 0 {
+                (vec![(1, 2.0)], -2.0 * h * a, 0.5)
+            } else if i == last {
+                (vec![(last - 1, 2.0)], 2.0 * h * b, 0.5)
+            } else {
+                (vec![(i - 1, 1.0), (i, -2.0), (i + 1, 1.0)], 0.0, 1.0)
+            };
+            add_sq(&terms, constant, w * ei / (h * h * h));
+        }
+        for i in 0..last {
+            add_sq(&[(i, -1.0), (i + 1, 1.0)], 0.0, p / h);
+        }
+        let w = k.cholesky().unwrap().solve(&f);
+        let at = |j: usize| if j == 0 || j == n { 0.0 } else { w[j - 1] };
+        (0..n)
+            .map(|j| {
+                let s = (at(j + 1) - at(j)) / h;
+                0.5 * s * s * h
+            })
+            .sum()
+    }
+
     use super::*;
 
     #[test]

@@ -836,7 +836,14 @@ impl HsaModel {
         // rest pose at theta itself (length extrapolated past the grid)
         let r0 = UnitQuaternion::from_scaled_axis(Vector3::new(row.rest[3], row.rest[4], 0.0))
             * rot_z(theta);
-        let dp = lp.p_lat - Vector3::new(row.rest[0], row.rest[1], self.rest_length_m(theta));
+        let rest_chord = Vector3::new(row.rest[0], row.rest[1], self.rest_length_m(theta));
+        let mut dp = lp.p_lat - rest_chord;
+        // The axial deviation is the chord's stretch, as a corotational beam
+        // measures it: a top moved sideways at its rest height lengthens the
+        // column by about `r^2 / 2L`, which a pulled taut lattice answers with
+        // the axial stiffness (docs/twin.md section 19).
+        dp.z = lp.p_lat.norm() - rest_chord.norm();
+        dp.z += self.bowing_stretch_m(&row, lp, &r0, &rest_chord, &dp);
         let dw = (lp.q_lat * r0.inverse()).scaled_axis();
         let delta = Vector6::new(dp.x, dp.y, dp.z, dw.x, dw.y, dw.z);
         let (hold, path_energy) = self.hold_and_energy(theta);
@@ -859,6 +866,84 @@ impl HsaModel {
             g_top,
             energy_j,
         }
+    }
+
+    /// The column's bowing beyond the rest path's [m]: a bent column is
+    /// longer than its chord, so at a given chord the lattice is stretched by
+    /// the bend (a top swung sideways at constant chord, or tilted, pulls, as
+    /// the reference's lattice does; docs/twin.md section 19). Per bending
+    /// plane the ends' rotations from the chord (the base's axis and the
+    /// top's) give the exact tensioned beam's bowing
+    /// ([`beam_column::bowing_m`]), EI from the condensed stiffness as in the
+    /// beam-column; the tension it causes lowers it, so the axial load and
+    /// the bowing are solved together (one unknown, monotone: bisection).
+    fn bowing_stretch_m(
+        &self,
+        row: &Row,
+        lp: &LatticePose,
+        r0: &UnitQuaternion<f64>,
+        rest_chord: &Vector3<f64>,
+        dp: &Vector3<f64>,
+    ) -> f64 {
+        let l = rest_chord.norm();
+        let k = &row.k;
+        let ei_xz = l * (k[(4, 4)] - k[(0, 4)] * k[(0, 4)] / k[(0, 0)]);
+        let ei_yz = l * (k[(3, 3)] - k[(1, 3)] * k[(1, 3)] / k[(1, 1)]);
+        // slopes against the base axis (dx/dz, dy/dz): the beam's own end
+        // rotations to second order, without a transcendental per call
+        let incl = |v: &Vector3<f64>| (v.x / v.z, v.y / v.z);
+        let ends = |chord: &Vector3<f64>, top_axis: &Vector3<f64>| {
+            let (cx, cy) = incl(chord);
+            let (tx, ty) = incl(top_axis);
+            [(-cx, tx - cx), (-cy, ty - cy)]
+        };
+        let bow = |e: &[(f64, f64); 2], p: f64| {
+            beam_column::bowing_m(e[0].0, e[0].1, p, ei_xz, l)
+                + beam_column::bowing_m(e[1].0, e[1].1, p, ei_yz, l)
+        };
+        let now = ends(&lp.p_lat, &(lp.q_lat * Vector3::z()));
+        let rest = bow(&ends(rest_chord, &(r0 * Vector3::z())), 0.0);
+        // the axial load without the bowing, as elastic_load reads it
+        let dw = (lp.q_lat * r0.inverse()).scaled_axis();
+        let delta = Vector6::new(dp.x, dp.y, dp.z, dw.x, dw.y, dw.z);
+        let p0 = (k * delta)[2] + row.prestress_n;
+        let kzz = k[(2, 2)];
+        // the load with the bowing of its own tension: f(p) = p - p0 - kzz
+        // (bow(p) - rest), increasing in p (the bowing falls with tension)
+        let unloaded = bow(&now, 0.0) - rest;
+        let hi = p0 + kzz * unloaded;
+        if hi.is_nan() || hi <= 0.0 {
+            return unloaded;
+        }
+        // regula falsi (Illinois) on the bracket [max(p0, 0), hi]
+        let f = |p: f64| p - p0 - kzz * (bow(&now, p) - rest);
+        let (mut a, mut b) = (p0.max(0.0), hi);
+        let (mut fa, mut fb) = (f(a), f(b));
+        if fa >= 0.0 {
+            return bow(&now, a) - rest;
+        }
+        let mut side = 0;
+        for _ in 0..60 {
+            let c = (a * fb - b * fa) / (fb - fa);
+            let fc = f(c);
+            if fc.abs() < 1e-9 * (1.0 + hi.abs()) || (b - a).abs() < 1e-12 {
+                return bow(&now, c) - rest;
+            }
+            if fc < 0.0 {
+                (a, fa) = (c, fc);
+                if side == -1 {
+                    fb *= 0.5;
+                }
+                side = -1;
+            } else {
+                (b, fb) = (c, fc);
+                if side == 1 {
+                    fa *= 0.5;
+                }
+                side = 1;
+            }
+        }
+        bow(&now, 0.5 * (a + b)) - rest
     }
 
     /// Every reading of the pose's turn whose twist lies on the grid (or

@@ -320,7 +320,10 @@ fn the_top_free_measurement_matches_the_condensed_formula() {
         let measured = measure_kz(&m, th, true);
         // With the top free it turns by dtheta as it is pushed by dz; its
         // deviation from the rest pose of the new twist is dz - z' dtheta
-        // (z' the rest length's rate), the axial torque stays at the holding
+        // (z' the rate of the rest chord's length, which the axial deviation
+        // is measured on: at 2.5 rad the rest top sits 3 mm off the axis,
+        // and the rest length's rate alone misses the measurement by 5%),
+        // the axial torque stays at the holding
         // torque: k_p dtheta + K_tz (dz - z' dtheta) = 0, with k_p the
         // holding torque's rate. The axial force then changes by
         // K_zz (dz - z' dtheta) + fz0' dtheta, fz0' the as-built lattice's
@@ -329,7 +332,7 @@ fn the_top_free_measurement_matches_the_condensed_formula() {
         let h = 1e-3;
         let d = |f: &dyn Fn(f64) -> f64| (f(th + h) - f(th - h)) / (2.0 * h);
         let kp = d(&|t| m.holding_torque_nm(t));
-        let zp = d(&|t| m.rest_length_m(t));
+        let zp = d(&|t| m.rest_pose(t, 0.0).translation.vector.norm());
         let fz0p = d(&|t| m.axial_prestress_n(t));
         let k = m.stiffness_at(th);
         let turn = -k[(5, 2)] / (kp - k[(5, 2)] * zp);

@@ -222,3 +222,58 @@ fn a_pulled_lattice_bends_as_the_reference_does() {
         );
     }
 }
+
+/// A top moved sideways stretches the lattice, its top's turn held. At its
+/// rest height the chord from base to top grows by about `r^2 / 2L` (20 mm
+/// over 68 mm: 2.9 mm), which the reference's lattice answers with a pull of
+/// 7 N and, along the leaning chord, a side force of 2.4 N; swung on the
+/// circle of its chord (the chord's length held) the bent lattice is still
+/// longer than its chord and pulls with 0.38 N at 10 mm (docs/twin.md
+/// section 19). The production model reads the axial strain as the chord's
+/// stretch plus the bent column's bowing: within 20% in the pull and in
+/// the side force, intact and cut, untwisted. Read as the top's height
+/// alone, the stretch was none: fz 0 N intact (0.47 N cut) at 20 mm over, a
+/// 10 mm swing read as 0.7 mm of compression, fx 40% short of the swing's.
+#[test]
+fn a_top_moved_sideways_stretches_the_lattice_as_in_the_reference() {
+    for damage in ["", "VC B6"] {
+        let mut s = HsaSpec::intact(Specimen::Ideal);
+        s.damage = DamageState::parse(damage).unwrap();
+        let m = HsaModel::build(&s).unwrap();
+        let rest = m.rest_pose(0.0, 0.0);
+        let l = rest.translation.vector.z;
+        for (offset_mm, swing) in [(10.0, false), (20.0, false), (10.0, true)] {
+            let mut r = ReferenceSolver::new(&s).unwrap();
+            let d = offset_mm * 1e-3;
+            let mut pose = rest;
+            pose.translation.vector.x += d;
+            if swing {
+                pose.translation.vector.z = (l * l - d * d).sqrt();
+            }
+            let p = m.wrench_quasi_static(&pose, 0.0);
+            let w = r.solve(&pose, 0.0).unwrap();
+            let what = if swing { "swung" } else { "over" };
+            println!(
+                "{damage:6} {offset_mm} mm {what}: fz {:.3} / {:.3} N, fx {:.3} / {:.3} N",
+                p[2], w[2], p[0], w[0]
+            );
+            assert!(
+                w[2] > 0.2,
+                "{damage} {offset_mm} mm {what}: the reference pulls: {}",
+                w[2]
+            );
+            assert!(
+                (p[2] / w[2] - 1.0).abs() < 0.20,
+                "{damage} {offset_mm} mm {what}: fz {} N vs reference {} N",
+                p[2],
+                w[2]
+            );
+            assert!(
+                (p[0] / w[0] - 1.0).abs() < 0.20,
+                "{damage} {offset_mm} mm {what}: fx {} N vs reference {} N",
+                p[0],
+                w[0]
+            );
+        }
+    }
+}

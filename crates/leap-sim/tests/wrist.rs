@@ -73,7 +73,11 @@ fn equilibrium_balances_weight_payload_and_external_load() {
             &Vector6::new(0.002, -0.001, 0.001, 0.0, 0.02, 0.03),
         ))
         .unwrap();
-    let external = [0.4, -0.3, -1.0, 0.01, -0.005, 0.02];
+    // (with 0.4 N sideways and 1 N down the wrist folds: its HSAs' top
+    // offsets stretch their chords, the stretched ones pull the platform
+    // down and the pushed ones reach their buckling load; docs/twin.md
+    // section 19)
+    let external = [0.2, -0.15, -0.5, 0.005, -0.0025, 0.01];
     let eq = wrist.equilibrium(&servo, &|_| external, None).unwrap();
     assert!(eq.iterations > 0);
     // Residual small.
@@ -113,10 +117,8 @@ fn equilibrium_balances_weight_payload_and_external_load() {
     }
     assert!(close(&sum, &eq.base_wrench, 1e-9, 1e-10));
     // The load moved the platform away from the rigid pose, by a plausible
-    // amount: mostly sideways, 8.5 mm with the beam-column's bending of the
-    // pulled HSAs, 10.4 mm with the reference's own pulled tangent (softer
-    // than a uniform column's string term; docs/twin.md section 17); less
-    // than the wrist's 17 mm range of motion in x.
+    // amount: less than the wrist's 17 mm range of motion in x (measured
+    // 2026-12-25: 1.4 mm).
     let rigid = m.forward_kinematics_rigid(&servo).unwrap();
     let sag = (eq.t_base_platform.translation.vector - rigid.translation.vector).norm();
     assert!(sag > 1e-5 && sag < 0.015, "deflection {sag} m");
@@ -241,9 +243,10 @@ fn recordings_are_deterministic_and_balanced() {
 
 #[test]
 fn the_range_of_motion_stops_where_the_wrist_can_no_longer_stand() {
-    // At some of the rigid IK's extreme servo angles an HSA of this wrist
-    // buckles under the platform and the statics has no equilibrium; the
-    // range of motion must then report how far the wrist does get, not fail.
+    // Unloaded, the wrist stands at every end of the rigid IK's range (since
+    // the HSAs' axial strain is their chord's stretch, docs/twin.md section
+    // 19; on earlier twins one or two ends folded). Where an end folds the range of motion must report how far
+    // the wrist does get, not fail: a 0.3 kg payload makes ends fold.
     let spec = WristSpec::intact(Mechanism::paper_wrist(), &[1, 2, 3, 4, 5, 6]).unwrap();
     let r = leap_sim::wrist::range_of_motion(&spec).unwrap();
     let (sim, rigid) = (r.simulated.as_array(), r.rigid.as_array());
@@ -255,22 +258,15 @@ fn the_range_of_motion_stops_where_the_wrist_can_no_longer_stand() {
             rigid[k]
         );
     }
-    // Where both ends stand, the compliant wrist goes about as far as the rigid
-    // kinematics says; where an end folds it stops short of it.
     // The HSAs resist the servos, so the compliant wrist mostly gets less far
-    // than the rigid kinematics (the platform's weight adds a little along z);
-    // where an end folds, it stops short of it. Measured 2026-12-17: 0.70,
-    // 0.76, 1.07, 0.89, 0.89, 0.45 of rigid (y and yaw fold).
+    // than the rigid kinematics (the platform's weight adds a little along z).
+    // Measured 2026-12-25: 0.72, 0.79, 1.07, 0.89, 0.90, 0.62 of rigid.
     for k in 0..6 {
-        let [lo, hi] = r.statics_limited[k];
         let ratio = sim[k] / rigid[k];
         assert!((0.3..1.2).contains(&ratio), "axis {k}: {ratio} of rigid");
-        if lo || hi {
-            assert!(ratio < 1.0, "axis {k}: folds but reaches {ratio} of rigid");
-        }
     }
     // The translations are the paper's measured strokes (15.5, 15, 7.5 mm)
-    // within 20% (simulated 16.8, 16.8, 8.0 mm); the rotations are not (see
+    // within 20% (simulated 17.2, 17.3, 8.0 mm); the rotations are not (see
     // docs/wrist-mechanics.md).
     let paper = leap_mechanism::RangeOfMotion::paper().as_array();
     for k in 0..3 {
@@ -281,11 +277,22 @@ fn the_range_of_motion_stops_where_the_wrist_can_no_longer_stand() {
             paper[k]
         );
     }
-    // measured 2026-12-17: the Y- and yaw- ends fold; if none did, this test
-    // would no longer exercise the fallback
+    let mut heavy = spec.clone();
+    heavy.payload = Some(Payload {
+        mass_kg: 0.3,
+        com_in_platform_m: Vector3::new(0.0, 0.0, 0.03),
+    });
+    let h = leap_sim::wrist::range_of_motion(&heavy).unwrap();
+    // measured 2026-12-25: X, Y, roll and pitch fold at both ends
     assert!(
-        r.statics_limited.iter().flatten().any(|&b| b),
-        "no end folds: {:?}",
-        r.statics_limited
+        h.statics_limited.iter().flatten().any(|&b| b),
+        "no end folds with 0.3 kg: {:?}",
+        h.statics_limited
     );
+    // (a loaded wrist near its limit also tips: the strokes are where the
+    // platform went, not how far it can reach, so only their being numbers
+    // is checked)
+    for (k, v) in h.simulated.as_array().iter().enumerate() {
+        assert!(v.is_finite(), "axis {k} with 0.3 kg: {v}");
+    }
 }
