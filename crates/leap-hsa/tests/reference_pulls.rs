@@ -262,18 +262,14 @@ fn a_top_moved_sideways_stretches_the_lattice_as_in_the_reference() {
                 "{damage} {offset_mm} mm {what}: the reference pulls: {}",
                 w[2]
             );
-            assert!(
-                (p[2] / w[2] - 1.0).abs() < 0.20,
-                "{damage} {offset_mm} mm {what}: fz {} N vs reference {} N",
-                p[2],
-                w[2]
-            );
-            assert!(
-                (p[0] / w[0] - 1.0).abs() < 0.20,
-                "{damage} {offset_mm} mm {what}: fx {} N vs reference {} N",
-                p[0],
-                w[0]
-            );
+            for (c, name) in [(2, "fz"), (0, "fx")] {
+                assert!(
+                    (p[c] / w[c] - 1.0).abs() < 0.20,
+                    "{damage} {offset_mm} mm {what}: {name} {} N vs reference {} N",
+                    p[c],
+                    w[c]
+                );
+            }
         }
     }
 }
