@@ -497,6 +497,16 @@ fn wrap_pi(a: f64) -> f64 {
     x
 }
 
+/// Bending stiffness `EI` [N m^2] of the column of length `l` in its x-z and
+/// y-z planes, from the condensed stiffness: the top's rotation stiffness
+/// with its lateral translation free, times the length.
+fn bending_ei(k: &Matrix6<f64>, l: f64) -> (f64, f64) {
+    (
+        l * (k[(4, 4)] - k[(0, 4)] * k[(0, 4)] / k[(0, 0)]),
+        l * (k[(3, 3)] - k[(1, 3)] * k[(1, 3)] / k[(1, 1)]),
+    )
+}
+
 fn rot_z(a: f64) -> UnitQuaternion<f64> {
     UnitQuaternion::from_axis_angle(&Vector3::z_axis(), a)
 }
@@ -887,8 +897,7 @@ impl HsaModel {
     ) -> f64 {
         let l = rest_chord.norm();
         let k = &row.k;
-        let ei_xz = l * (k[(4, 4)] - k[(0, 4)] * k[(0, 4)] / k[(0, 0)]);
-        let ei_yz = l * (k[(3, 3)] - k[(1, 3)] * k[(1, 3)] / k[(1, 1)]);
+        let (ei_xz, ei_yz) = bending_ei(k, l);
         // slopes against the base axis (dx/dz, dy/dz): the beam's own end
         // rotations to second order, without a transcendental per call
         let incl = |v: &Vector3<f64>| (v.x / v.z, v.y / v.z);
@@ -1201,8 +1210,7 @@ impl HsaModel {
         let [x, y, rx, ry] = *chord;
         let l = length_m;
         let k = &row.k;
-        let ei_xz = l * (k[(4, 4)] - k[(0, 4)] * k[(0, 4)] / k[(0, 0)]);
-        let ei_yz = l * (k[(3, 3)] - k[(1, 3)] * k[(1, 3)] / k[(1, 1)]);
+        let (ei_xz, ei_yz) = bending_ei(k, l);
         let (vv, vt, tt) = beam_column::top_end_increment(axial_eff, ei_xz, l);
         out[0] += vv * x - vt * ry;
         out[4] += -vt * x + tt * ry;
