@@ -67,6 +67,38 @@ fn stability_functions(u: f64, tension: bool) -> (f64, f64) {
     }
 }
 
+/// Below this half load parameter the bowing is summed from its series in
+/// `h^2`: ten terms meet the closed form to 1e-15 there, where the closed
+/// form itself is good to 2.4e-13 (both against 50-digit arithmetic).
+const BOWING_SERIES_BELOW: f64 = 0.5;
+/// `(2 / (s^2 L)) x` the S part's bowing, `sum c_i h^(2i)`, as `(num, den)`
+/// (the series of the closed form below, by computer algebra).
+const BOWING_S_SERIES: [(f64, f64); 10] = [
+    (1.0, 5.0),
+    (-2.0, 175.0),
+    (2.0, 2625.0),
+    (-148.0, 3031875.0),
+    (118.0, 39414375.0),
+    (-11012.0, 62077640625.0),
+    (3308.0, 323057109375.0),
+    (-67091672.0, 115794974998828125.0),
+    (56067454.0, 1736924624982421875.0),
+    (-58118091532.0, 32718449160793880859375.0),
+];
+/// The same for the arch part, `(2 / (d^2 L)) x` its bowing.
+const BOWING_ARCH_SERIES: [(f64, f64); 10] = [
+    (1.0, 3.0),
+    (-2.0, 45.0),
+    (2.0, 315.0),
+    (-4.0, 4725.0),
+    (2.0, 18711.0),
+    (-2764.0, 212837625.0),
+    (4.0, 2606175.0),
+    (-28936.0, 162820783125.0),
+    (87734.0, 4331032831125.0),
+    (-698444.0, 306265893058125.0),
+];
+
 /// How much longer than its chord the clamped column's centreline is
 /// [m] (its bowing, `1/2 int w'^2`), when its ends leave the chord at
 /// `theta_base` and `theta_top` [rad] in one bending plane, under the axial
@@ -96,8 +128,13 @@ pub fn bowing_m(theta_base: f64, theta_top: f64, p_n: f64, ei_nm2: f64, length_m
     // half the load parameter, on x in [-L/2, L/2]; beyond 300 the bend
     // lives in boundary layers far thinner than the column
     let h = (0.5 * k * l).min(300.0);
-    if h < 1e-3 {
-        return cubic;
+    if h < BOWING_SERIES_BELOW {
+        // the closed form's terms grow as h^-6 and cancel to the O(1)
+        // bowing: at h = 1e-3 (0.24 uN on an HSA) it is off by a factor of
+        // four, so a nearly unloaded HSA read noise of 0.3 N
+        let x = h * h;
+        let series = |c: &[(f64, f64)]| c.iter().rev().fold(0.0, |acc, (n, d)| acc * x + n / d);
+        return 0.5 * l * (s * s * series(&BOWING_S_SERIES) + d * d * series(&BOWING_ARCH_SERIES));
     }
     let k = 2.0 * h / l;
     let e = h.exp();
@@ -125,7 +162,7 @@ mod tests {
             let cubic = l / 30.0 * (2.0 * a * a - a * b + 2.0 * b * b);
             assert!((bowing_m(a, b, 0.0, ei, l) - cubic).abs() < 1e-15);
             assert!((bowing_m(a, b, 1e-9, ei, l) / cubic - 1.0).abs() < 1e-4);
-            for p in [0.1, 1.0, 10.0, 100.0] {
+            for p in [1e-6, 1e-4, 1e-2, 0.06, 0.1, 1.0, 10.0, 100.0] {
                 let fd = bowing_by_finite_differences(a, b, p, ei, l, 2000);
                 let got = bowing_m(a, b, p, ei, l);
                 assert!(
@@ -137,6 +174,40 @@ mod tests {
                     got < cubic,
                     "({a}, {b}) at {p} N: {got} vs unloaded {cubic}"
                 );
+            }
+        }
+    }
+
+    /// Between no load and a taut string the bowing falls with every
+    /// increment of tension and by no more than the increment explains
+    /// (`dB/dP` is bounded by its value at zero load, `-L^3/(420 EI)` per
+    /// unit squared slope for the S part): rounding in the closed form
+    /// near zero load once made a nearly unloaded HSA's reading jump by
+    /// 0.3 N, which stalled the wrist's Newton solve.
+    #[test]
+    fn bowing_falls_smoothly_from_no_load_to_a_taut_string() {
+        let (l, ei) = (0.068, 2.8e-4);
+        for (a, b) in [(-0.15, -0.15), (-0.15, 0.15), (0.0, 0.2), (0.1, -0.05)] {
+            let (s, d) = (0.5 * (a + b), 0.5 * (a - b));
+            // |dB/dP| at P = 0: the series' second terms, d(h^2)/dP = L^2 / (4 EI)
+            let max_rate =
+                0.5 * l * (s * s * 2.0 / 175.0 + d * d * 2.0 / 45.0) * l * l / (4.0 * ei);
+            let mut p_prev = 0.0;
+            let mut prev = bowing_m(a, b, 0.0, ei, l);
+            for i in 0..=2000 {
+                let p = 1e-9 * 10f64.powf(11.0 * i as f64 / 2000.0);
+                let got = bowing_m(a, b, p, ei, l);
+                assert!(
+                    got <= prev,
+                    "({a}, {b}): rises from {prev} to {got} at {p} N"
+                );
+                assert!(
+                    prev - got <= max_rate * (p - p_prev) * (1.0 + 1e-9) + 1e-18,
+                    "({a}, {b}): falls by {} from {p_prev} to {p} N, at most {} explained",
+                    prev - got,
+                    max_rate * (p - p_prev)
+                );
+                (p_prev, prev) = (p, got);
             }
         }
     }

@@ -758,6 +758,55 @@ fn pulling_the_top_further_gives_more_tension_at_any_twist() {
 }
 
 #[test]
+fn a_leaning_top_goes_from_push_to_pull_smoothly() {
+    // A bent lattice passes through zero axial load whenever its top rises
+    // past the bowed rest; a wrist's HSAs sit there all the time. Stepped
+    // 0.1 um at a time through that point the tension must grow each step,
+    // by no more than a stiff lattice's 10 N/mm explains (a cancellation in
+    // the bowing's closed form once made it jump 0.3 N within 10 nm there,
+    // which stalled the wrist's statics).
+    for damage in ["", "VC B4", "B A1"] {
+        let m = model(damage);
+        for (side_m, tilt_rad, twist) in [(4e-3, 0.1, 0.0), (-6e-3, -0.05, 0.8), (2e-3, 0.2, 2.0)] {
+            let at = |dz: f64| {
+                let mut p = m.rest_pose(twist, 0.0);
+                p.translation.vector += Vector3::new(side_m, 0.5 * side_m, dz);
+                p.rotation =
+                    UnitQuaternion::from_scaled_axis(Vector3::new(0.0, tilt_rad, 0.0)) * p.rotation;
+                p
+            };
+            let fz = |dz: f64| m.wrench_quasi_static_near(&at(dz), 0.0, twist)[2];
+            // the zero-load height by bisection on [-2, 2] mm
+            let (mut lo, mut hi) = (-2e-3, 2e-3);
+            assert!(
+                fz(lo) < 0.0 && fz(hi) > 0.0,
+                "{damage:?}: {} {}",
+                fz(lo),
+                fz(hi)
+            );
+            for _ in 0..60 {
+                let mid = 0.5 * (lo + hi);
+                if fz(mid) < 0.0 {
+                    lo = mid;
+                } else {
+                    hi = mid;
+                }
+            }
+            let step = 1e-7;
+            let mut last = fz(lo - 200.0 * step);
+            for i in -199..=200 {
+                let f = fz(lo + i as f64 * step);
+                assert!(
+                    f > last && f - last < 1e4 * step,
+                    "{damage:?} side {side_m} tilt {tilt_rad} twist {twist}: {last} then {f} N"
+                );
+                last = f;
+            }
+        }
+    }
+}
+
+#[test]
 fn viscoelasticity_relaxes_the_load_on_the_top_not_the_base_wrench() {
     // Relaxed at P1 (top 3 mm to +x), then moved to P2 (3 mm to +y, 1 mm up) and held:
     // what relaxes is the change of the internal force on the top; moved to
