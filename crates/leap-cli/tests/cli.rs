@@ -519,6 +519,44 @@ fn demo_quick_writes_the_report_and_plots_and_is_deterministic() {
             "{k}"
         );
     }
+    // The tracing task's target force is one of the candidates, the one whose
+    // tuning trials on the undamaged wrist kept the most contact (ties to the
+    // larger force), and the conditions ran with it.
+    let tr = &a["tracing"];
+    let tu = &tr["details"]["target_force_tuning"];
+    let cand: Vec<f64> = tu["candidates_n"]
+        .as_array()
+        .expect("tracing.details.target_force_tuning.candidates_n")
+        .iter()
+        .map(|v| v.as_f64().unwrap())
+        .collect();
+    let contact: Vec<f64> = tu["contact_fraction"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_f64().unwrap())
+        .collect();
+    assert_eq!(cand.len(), contact.len());
+    let chosen = tu["chosen_target_force_n"].as_f64().unwrap();
+    let i = cand
+        .iter()
+        .position(|c| *c == chosen)
+        .expect("chosen is a candidate");
+    for (j, c) in contact.iter().enumerate() {
+        assert!((0.0..=1.0).contains(c), "{c}");
+        assert!(
+            *c < contact[i] || (*c == contact[i] && cand[j] <= chosen),
+            "candidate {} N kept {c} of the path, the chosen {chosen} N {}",
+            cand[j],
+            contact[i]
+        );
+    }
+    assert_eq!(
+        tr["settings"]["task"]["controller"]["target_force_n"].as_f64(),
+        Some(chosen)
+    );
+    let tuning_seeds = tu["seeds"].as_array().unwrap();
+    assert!(!tuning_seeds.is_empty());
     let sh = &a["single_hsa"];
     for k in [
         "mean_mse_reduction",

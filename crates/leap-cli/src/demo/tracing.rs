@@ -13,10 +13,15 @@
 //! * `damaged_unadapted`: damaged wrist, the undamaged wrist's weights;
 //! * `damaged_adapted`: damaged wrist, weights adapted on its own window.
 //!
-//! The controller (gains, target force, speed) was tuned on the undamaged wrist
-//! only and is the same in all three. Each condition runs `trials` trials whose
-//! seeds vary the camera noise and the start offset. Output: the `tracing`
-//! section of report.json ([`run_tracing`]) and `tracing_trajectories.png`.
+//! The controller (gains, speed) was tuned against an ideal F/T reading and
+//! is the same in all three. Its target force is set as an operator sets it on
+//! the real rig, where the PID acts on LEAP's estimate, whose scale is only
+//! "force-like": on the undamaged wrist alone, with its own weights, over
+//! trials with seeds of their own, the candidate target with the most contact
+//! is kept ([`tune_target_force`]), then used in every condition. Each
+//! condition runs `trials` trials whose seeds vary the camera noise and the
+//! start offset. Output: the `tracing` section of report.json
+//! ([`run_tracing`]) and `tracing_trajectories.png`.
 
 use std::path::Path;
 use std::time::Instant;
@@ -49,8 +54,13 @@ pub struct TracingSettings {
     pub window_s: f64,
     /// The damaged wrist: (HSA slot, damage) pairs applied to the undamaged one.
     pub damages: Vec<(usize, String)>,
-    /// Task, contact, mount and controller (trial seeds are derived from `seed`).
+    /// Task, contact, mount and controller (trial seeds are derived from `seed`);
+    /// the controller's target force is the tuned one once [`run_tracing`] ran.
     pub task: TracingSpec,
+    /// Target forces tried on the undamaged wrist, on LEAP's estimate [N].
+    pub target_force_candidates_n: Vec<f64>,
+    /// Trials per candidate (seeds apart from the conditions' trials).
+    pub tuning_trials: usize,
 }
 
 impl TracingSettings {
@@ -60,10 +70,15 @@ impl TracingSettings {
         let mut task = TracingSpec::default();
         let mut window_s = 60.0;
         let mut trials = 3;
+        // from the ideal-sensor tuning's 1 N down by about 1/sqrt(2) a step
+        let mut candidates = vec![1.0, 0.7, 0.5, 0.35, 0.25];
+        let mut tuning_trials = 2;
         if quick {
             task.contour.span_x_m = 0.04;
             window_s = 4.0;
             trials = 1;
+            candidates = vec![1.0, 0.5];
+            tuning_trials = 1;
         }
         TracingSettings {
             seed,
@@ -71,6 +86,8 @@ impl TracingSettings {
             window_s,
             damages: vec![(1, "B A1".to_string()), (4, "VC B4".to_string())],
             task,
+            target_force_candidates_n: candidates,
+            tuning_trials,
         }
     }
 }
@@ -214,7 +231,7 @@ pub fn plot_trajectories(
         color: RGBColor(60, 60, 60),
     }];
     let mut force = vec![Series {
-        label: format!("target {target_force_n} N"),
+        label: format!("target {target_force_n} N (on LEAP's estimate)"),
         points: vec![
             (0.0, target_force_n),
             (contour.length_m() * 1e3, target_force_n),
@@ -302,6 +319,94 @@ pub fn run_conditions(
 pub fn trial_seed(seed: u64, t: usize) -> u64 {
     seed.wrapping_mul(0x9e37_79b9_7f4a_7c15)
         .wrapping_add(0x7ace_0000 + t as u64)
+}
+
+/// Tuning trial t's seed: never one of the conditions' trial seeds (those
+/// take t below 4096), so the target is not chosen on the trials it is
+/// judged on.
+pub fn tuning_seed(seed: u64, t: usize) -> u64 {
+    trial_seed(seed, 4096 + t)
+}
+
+/// How the target force was chosen: contact per candidate on the undamaged
+/// wrist, and the one kept.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct TargetTuning {
+    pub candidates_n: Vec<f64>,
+    /// Mean contact fraction of the tuning trials, per candidate.
+    pub contact_fraction: Vec<f64>,
+    /// Completed tuning trials, per candidate.
+    pub completed_trials: Vec<usize>,
+    pub tuning_trials: usize,
+    pub seeds: Vec<u64>,
+    pub chosen_target_force_n: f64,
+}
+
+/// The controller's target force for LEAP's estimate, chosen on the
+/// undamaged wrist only: the candidate whose tuning trials keep the most
+/// contact (ties to the larger force). Why: the PID acts on the estimate, and
+/// the estimate is only "force-like" (the paper); a wrist whose estimate
+/// reads low is pressed harder than the target, and the simulated wrist folds
+/// under 1-2 N at the stylus, so a target set against the ideal F/T reading
+/// can fail every trial of every condition and show nothing about damage.
+pub fn tune_target_force(
+    settings: &TracingSettings,
+    undamaged: &dyn leap_sim::tracing::PassiveWrist,
+    estimator: &mut leap_sim::tracing::WrenchEstimator<'_>,
+    progress: &CliProgress,
+) -> Result<TargetTuning> {
+    let c = &settings.target_force_candidates_n;
+    if c.is_empty() || settings.tuning_trials == 0 {
+        anyhow::bail!("tracing target-force tuning: no candidates or no tuning trials");
+    }
+    if let Some(bad) = c.iter().find(|f| !(f.is_finite() && **f > 0.0)) {
+        anyhow::bail!("tracing target-force candidate {bad} N: must be a positive number");
+    }
+    progress.start_phase(
+        "tracing target tuning",
+        (c.len() * settings.tuning_trials) as u64,
+    );
+    let seeds: Vec<u64> = (0..settings.tuning_trials)
+        .map(|t| tuning_seed(settings.seed, t))
+        .collect();
+    let mut contact = Vec::with_capacity(c.len());
+    let mut completed = Vec::with_capacity(c.len());
+    for &target in c {
+        let (mut sum, mut done) = (0.0, 0);
+        for &seed in &seeds {
+            let mut spec = TracingSpec {
+                seed,
+                ..settings.task.clone()
+            };
+            spec.controller.target_force_n = target;
+            let trial = run_trial(undamaged, &spec, &mut *estimator)
+                .with_context(|| format!("tracing tuning trial at {target} N (seed {seed})"))?;
+            sum += trial.contact_fraction;
+            done += usize::from(trial.outcome.completed());
+            progress.advance(1);
+        }
+        let mean = sum / seeds.len() as f64;
+        progress.set_message(&format!("{target} N: {:.0}% in contact", mean * 100.0));
+        contact.push(mean);
+        completed.push(done);
+    }
+    progress.finish_phase();
+    let mut best = 0;
+    for i in 1..c.len() {
+        let better = contact[i] > contact[best] + 1e-12;
+        let tie_larger = (contact[i] - contact[best]).abs() <= 1e-12 && c[i] > c[best];
+        if better || tie_larger {
+            best = i;
+        }
+    }
+    Ok(TargetTuning {
+        candidates_n: c.clone(),
+        contact_fraction: contact,
+        completed_trials: completed,
+        tuning_trials: settings.tuning_trials,
+        seeds,
+        chosen_target_force_n: c[best],
+    })
 }
 
 /// The paper's wrist, HSAs drawn from `seed` (undamaged), held pointing down
@@ -449,6 +554,12 @@ pub fn run_tracing(
     let mut e_und = leap_estimator(model, &w_und, &mechanism);
     let mut e_dam_un = leap_estimator(model, &w_und, &mechanism);
     let mut e_dam_ad = leap_estimator(model, &w_dam, &mechanism);
+    let t_tune = Instant::now();
+    let tuning = tune_target_force(settings, &und, &mut e_und, progress)?;
+    let t_tune = t_tune.elapsed().as_secs_f64();
+    let mut settings = settings.clone();
+    settings.task.controller.target_force_n = tuning.chosen_target_force_n;
+    let settings = &settings;
     let results = run_conditions(
         settings,
         [&und, &dam, &dam],
@@ -470,7 +581,28 @@ pub fn run_tracing(
         "adaptation": {"undamaged": info_und, "damaged": info_dam},
         "damaged_wrist": dam_spec.hsas.iter().map(|h| h.damage.to_string()).collect::<Vec<_>>(),
         "plot": png,
-        "timings_s": {"adaptation": t_adapt, "total": t0.elapsed().as_secs_f64()},
+        "target_force_tuning": tuning,
+        "timings_s": {"adaptation": t_adapt, "target_tuning": t_tune, "total": t0.elapsed().as_secs_f64()},
     });
     Ok(report_json(settings, &results, details))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The target force is never chosen on the trials it is judged on.
+    #[test]
+    fn tuning_seeds_are_not_trial_seeds() {
+        for seed in [0u64, 1, 2, 17, u64::MAX] {
+            let trials: std::collections::HashSet<u64> =
+                (0..4096).map(|t| trial_seed(seed, t)).collect();
+            for t in 0..64 {
+                assert!(
+                    !trials.contains(&tuning_seed(seed, t)),
+                    "seed {seed}, t {t}"
+                );
+            }
+        }
+    }
 }

@@ -1007,5 +1007,9 @@ pub fn print_summary(report: &Value) {
         for (k, v) in t {
             println!("  {k}: {:.0}%", 100.0 * v.as_f64().unwrap_or(f64::NAN));
         }
+        let tuning = &report["tracing"]["details"]["target_force_tuning"];
+        if let Some(f) = tuning["chosen_target_force_n"].as_f64() {
+            println!("  (target force on LEAP's estimate {f} N, chosen on the undamaged wrist)");
+        }
     }
 }
