@@ -354,7 +354,7 @@ impl CoElement {
     /// Global force (12) and an approximate tangent: the material part
     /// `B^T k_local B` (with the shallow-arch term of the local law) and the
     /// axial force's string stiffness, without the rest of the stress part,
-    /// whose second differences make the full tangent six times dearer.
+    /// whose 18 gradient evaluations make the full tangent several times dearer.
     /// Iterations with it converge more slowly where the stresses matter,
     /// but to the same equilibrium (the residual is exact).
     pub fn force_and_material_tangent(&self, s: &EndState) -> (Vector12, Matrix12) {
