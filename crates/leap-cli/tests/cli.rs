@@ -982,3 +982,61 @@ fn a_closed_stdout_pipe_ends_quietly() {
 fn libc_sigpipe() -> i32 {
     13 // SIGPIPE on Linux and the BSDs
 }
+
+/// `leap sim wrist-rom` with the reference check: the six HSAs' rows and their
+/// pooled row, the rest equilibria on both models, in the JSON as printed;
+/// bad check flags are named errors.
+#[test]
+fn wrist_rom_checks_the_wrists_hsas_against_the_reference() {
+    let d = tempfile::tempdir().unwrap();
+    let p = d.path();
+    let s = ok(
+        &[
+            "sim",
+            "wrist-rom",
+            "--coverage-seconds",
+            "0",
+            "--reference-seconds",
+            "1",
+            "--json",
+            "rom.json",
+        ],
+        p,
+    );
+    assert!(s.contains("pooled"), "{s}");
+    assert!(s.contains("on the nonlinear references"), "{s}");
+    let c = json(&p.join("rom.json"));
+    let r = &c["reference_check"];
+    let hsas = r["per_hsa"].as_array().unwrap();
+    assert_eq!(hsas.len(), 6, "{r}");
+    for h in hsas {
+        // 1 s of 100 Hz samples, every 20th
+        let n = h["poses"].as_u64().unwrap() + h["failed_poses"].as_array().unwrap().len() as u64;
+        assert_eq!(n, 5, "{h}");
+        assert!(h.get("per_pose").is_none(), "per-pose data only when asked");
+    }
+    let pooled: Vec<f64> = r["pooled_relative_rms_error"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_f64().unwrap())
+        .collect();
+    assert!(
+        pooled.iter().all(|e| e.is_finite() && *e >= 0.0),
+        "{pooled:?}"
+    );
+    // the unloaded wrist at rest stands on both models, close together
+    let dp = r["rest"]["position_difference_m"].as_f64().unwrap();
+    assert!(dp < 2e-4, "{}", r["rest"]);
+    for (flag, value, says) in [
+        ("--reference-pose-hz", "0", "--reference-pose-hz"),
+        ("--reference-pose-hz", "400", "(0, 100]"),
+        ("--reference-seconds", "nan", "--reference-seconds"),
+    ] {
+        let e = fails(
+            &["sim", "wrist-rom", "--coverage-seconds", "0", flag, value],
+            p,
+        );
+        assert!(e.contains(says), "{flag} {value}: {e}");
+    }
+}

@@ -1019,6 +1019,19 @@ impl HsaModel {
             .map(|r| r.theta)
     }
 
+    /// The lattice twist [rad] behind [`HsaModel::wrench_quasi_static`]: the
+    /// least-energy branch even where the next is nearly as low (the wrist's
+    /// statics read its HSAs so); `None` off the twist grid.
+    pub fn lattice_twist_least_energy(
+        &self,
+        top_in_base: &Isometry3<f64>,
+        servo_rad: f64,
+    ) -> Option<f64> {
+        self.best_reading(&LatticePose::of(top_in_base, servo_rad), false)
+            .ok()
+            .map(|r| r.theta)
+    }
+
     /// Check a pose alone: finite, inside the lattice's physical range, and
     /// on a twist branch the model can tell (see [`AMBIGUITY_ENERGY_MARGIN`]).
     pub fn check_pose(&self, top_in_base: &Isometry3<f64>, servo_rad: f64) -> Result<(), HsaError> {

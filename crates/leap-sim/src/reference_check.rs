@@ -22,7 +22,7 @@ use std::time::Instant;
 use leap_hsa::characterize::{reference_cases, ReferenceCheck, ReferenceError};
 use leap_hsa::reference::{CheckResult, PoseComparison, ReferenceSolver};
 use leap_hsa::{HsaModel, HsaSpec};
-use nalgebra::{UnitQuaternion, Vector3, Vector6};
+use nalgebra::{Isometry3, UnitQuaternion, Vector3, Vector6};
 
 use crate::error::SimError;
 use crate::motion::physics_servo;
@@ -62,7 +62,7 @@ pub fn recorded_poses(
     spec: &HsaSpec,
     model: &HsaModel,
     cfg: &CheckConfig,
-) -> Result<Vec<(nalgebra::Isometry3<f64>, f64, f64)>, SimError> {
+) -> Result<Vec<(Isometry3<f64>, f64, f64)>, SimError> {
     let rspec = RecordSpec::new(spec.clone(), "reference check", cfg.seconds, cfg.seed);
     let mut traj = trajectory_for(&rspec, model, 1.0)?;
     let servo = physics_servo(&rspec.motion);
@@ -82,6 +82,19 @@ pub fn recorded_poses(
     Ok(out)
 }
 
+/// One pose to check: where the top is, with the production model's answer
+/// there as the recording (or the wrist's statics) computed it.
+#[derive(Clone, Debug)]
+pub struct CheckedPose {
+    /// Time of the pose along its trajectory [s].
+    pub t_s: f64,
+    pub top_in_base: Isometry3<f64>,
+    pub servo_rad: f64,
+    /// The lattice twist the production model read at the pose [rad].
+    pub lattice_twist_rad: f64,
+    pub production: Vector6<f64>,
+}
+
 /// Check the production model of `spec` against its reference.
 pub fn check(
     case: &str,
@@ -94,7 +107,32 @@ pub fn check(
         what: what(),
         source,
     })?;
-    let poses = recorded_poses(spec, &model, cfg)?;
+    let poses: Vec<CheckedPose> = recorded_poses(spec, &model, cfg)?
+        .into_iter()
+        .enumerate()
+        .map(|(i, (pose, servo, twist))| CheckedPose {
+            t_s: i as f64 / cfg.pose_hz,
+            production: model.wrench_quasi_static_near(&pose, servo, twist),
+            top_in_base: pose,
+            servo_rad: servo,
+            lattice_twist_rad: twist,
+        })
+        .collect();
+    compare_along(case, spec, &model, &poses, cfg.per_pose, progress)
+}
+
+/// The reference of `spec` warm-started along `poses` in order, against the
+/// production answers they carry (`model` gives the rest length that says
+/// which poses are past buckling).
+pub fn compare_along(
+    case: &str,
+    spec: &HsaSpec,
+    model: &HsaModel,
+    poses: &[CheckedPose],
+    per_pose_wanted: bool,
+    progress: &dyn Progress,
+) -> Result<CheckResult, SimError> {
+    let what = || format!("reference check of the {case} HSA (\"{}\")", spec.damage);
     let mut solver = ReferenceSolver::new(spec).map_err(|source| SimError::Model {
         what: what(),
         source,
@@ -113,14 +151,15 @@ pub fn check(
     let mut failed_poses = Vec::new();
     let mut per_pose = Vec::new();
     let mut compared = 0usize;
-    for (i, (pose, servo, twist)) in poses.iter().enumerate() {
+    for (i, cp) in poses.iter().enumerate() {
         progress.inc(1);
-        let wp = model.wrench_quasi_static_near(pose, *servo, *twist);
-        let solved = match solver.solve(pose, *servo) {
+        let (pose, servo, twist) = (&cp.top_in_base, cp.servo_rad, cp.lattice_twist_rad);
+        let wp = cp.production;
+        let solved = match solver.solve(pose, servo) {
             Err(e) => {
                 let mut fresh = solver.clone();
                 fresh.reset();
-                match fresh.solve(pose, *servo) {
+                match fresh.solve(pose, servo) {
                     Ok(w) => {
                         solver = fresh;
                         restarts += 1;
@@ -136,30 +175,40 @@ pub fn check(
             Err(source) => {
                 failed_poses.push(format!(
                     "pose {i} (t = {:.2} s, p = {:?} m, lattice twist {:.1} deg): {source}",
-                    i as f64 / cfg.pose_hz,
+                    cp.t_s,
                     pose.translation.vector.as_slice(),
                     twist.to_degrees()
                 ));
                 continue;
             }
         };
+        if !wp.iter().all(|v| v.is_finite()) {
+            return Err(SimError::Mismatch {
+                what: what(),
+                message: format!(
+                    "the production model has no wrench at pose {i} (t = {:.2} s, p = {:?} m)",
+                    cp.t_s,
+                    pose.translation.vector.as_slice()
+                ),
+            });
+        }
         compared += 1;
         iterations += solver.last.iterations;
         cuts += solver.last.cuts;
         switches += solver.last.branch_switches;
-        let shortening = model.rest_length_m(*twist) - pose.translation.vector.z;
+        let shortening = model.rest_length_m(twist) - pose.translation.vector.z;
         let buckled = shortening > critical_shortening_m;
-        if cfg.per_pose {
+        if per_pose_wanted {
             let untwisted = pose.rotation
-                * UnitQuaternion::from_axis_angle(&Vector3::z_axis(), *twist).inverse();
+                * UnitQuaternion::from_axis_angle(&Vector3::z_axis(), twist).inverse();
             let r = untwisted.scaled_axis();
             let p = pose.translation.vector;
             per_pose.push(PoseComparison {
                 index: i,
-                t_s: i as f64 / cfg.pose_hz,
+                t_s: cp.t_s,
                 position_m: [p.x, p.y, p.z],
                 tilt_rad: [r.x, r.y, r.z],
-                lattice_twist_rad: *twist,
+                lattice_twist_rad: twist,
                 shortening_m: shortening,
                 reference: wr.into(),
                 production: wp.into(),

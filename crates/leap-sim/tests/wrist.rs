@@ -296,3 +296,102 @@ fn the_range_of_motion_stops_where_the_wrist_can_no_longer_stand() {
         assert!(v.is_finite(), "axis {k} with 0.3 kg: {v}");
     }
 }
+
+/// The wrist's HSAs against their nonlinear references (`leap sim wrist-rom
+/// --reference-seconds`): the pooled error is the six HSAs' poses together,
+/// the platform's imbalance is the six references' sum against the load the
+/// production HSAs carry there, and where the platform rests upright at the
+/// start (servos at 0, each HSA carrying a sixth of the weight and the hand
+/// load, leaning under 2 mm) the two models agree axially; the wrist's
+/// leaning, compressed HSAs are where they part (docs/twin.md section 22).
+#[test]
+fn the_wrist_reference_check_pools_six_hsas_and_agrees_at_the_upright_start() {
+    let m = Mechanism::paper_wrist();
+    let spec = WristSpec::intact(m.clone(), &[11, 12, 13, 14, 15, 16]).unwrap();
+    let cfg = leap_sim::wrist::WristCheckConfig {
+        seconds: 3.0,
+        pose_hz: 5.0,
+        seed: 0,
+        per_pose: true,
+    };
+    let c = leap_sim::wrist::check_wrist(&spec, &cfg, &leap_sim::NoProgress).unwrap();
+    assert_eq!(c.per_hsa.len(), 6);
+    let (mut se, mut sr) = ([0.0; 6], [0.0; 6]);
+    for h in &c.per_hsa {
+        // 300 samples at 100 Hz, every 20th
+        assert_eq!(h.poses + h.failed_poses.len(), 15, "{}", h.case);
+        assert_eq!(h.per_pose.len(), h.poses);
+        for q in &h.per_pose {
+            for k in 0..6 {
+                se[k] += (q.production[k] - q.reference[k]).powi(2);
+                sr[k] += q.reference[k].powi(2);
+            }
+        }
+        // the first pose: upright, unbuckled, the two agree on the axial force
+        let q0 = &h.per_pose[0];
+        assert_eq!(q0.index, 0);
+        assert!(q0.position_m[0].hypot(q0.position_m[1]) < 2e-3, "{q0:?}");
+        assert!(q0.shortening_m < h.critical_shortening_m, "{q0:?}");
+        // (measured 2026-12-25: within 0.018 N, 2-16%, of loads of 0.05-0.35 N)
+        let d = (q0.production[2] - q0.reference[2]).abs();
+        assert!(
+            d <= 0.08 * q0.reference[2].abs() + 0.01,
+            "{}: fz {} vs {} at the start",
+            h.case,
+            q0.production[2],
+            q0.reference[2]
+        );
+    }
+    for k in 0..6 {
+        let pooled = (se[k] / sr[k]).sqrt();
+        assert!(
+            (pooled - c.pooled_relative_rms_error[k]).abs() <= 1e-12 * pooled.max(1.0),
+            "component {k}: {pooled} from the poses, {} pooled",
+            c.pooled_relative_rms_error[k]
+        );
+    }
+    // The platform's load is its weight plus the hand's: the six production
+    // HSAs carry it at the recorded equilibrium, so its fz is at least the
+    // platform's weight on average.
+    let weight = m.platform_mass_kg() * leap_sim::wrist::STANDARD_GRAVITY_MPS2;
+    assert!(c.platform_poses > 0);
+    assert!(c.platform_load_rms[2] >= 0.5 * weight, "{c:?}");
+    assert!(
+        c.platform_imbalance_rms.iter().all(|v| v.is_finite()),
+        "{c:?}"
+    );
+}
+
+/// The unloaded wrist at rest balanced on six nonlinear reference HSAs (the
+/// reference wrist) stands where the production statics put it: measured
+/// 2026-12-25 on these specimens 0.005 mm and 0.28 mrad apart from the rest
+/// pose, 0.026 mm and 0.58 mrad on the default ones. The references' own
+/// wrenches, carried to the base, balance the platform's weight (an
+/// independent check of the Newton solve).
+#[test]
+fn the_reference_wrist_stands_where_the_production_wrist_does_at_rest() {
+    let m = Mechanism::paper_wrist();
+    let spec = WristSpec::intact(m.clone(), &[11, 12, 13, 14, 15, 16]).unwrap();
+    let model = WristModel::build(&spec).unwrap();
+    let rest = leap_sim::wrist::rest_equilibria(&model).unwrap();
+    let p = rest.production.as_ref().unwrap();
+    let r = rest.reference.as_ref().unwrap();
+    let dp = rest.position_difference_m.unwrap();
+    let dr = rest.rotation_difference_rad.unwrap();
+    assert!(dp < 2e-4 && dr < 3e-3, "{dp} m, {dr} rad apart");
+    assert!(
+        (r.t_base_platform.translation.vector - p.translation.vector).norm() == dp,
+        "{rest:?}"
+    );
+    let g = model.gravity_wrench(&r.t_base_platform, &spec.gravity_in_base_mps2);
+    let mut sum = [0.0; 6];
+    for (i, w) in r.hsa_wrenches.iter().enumerate() {
+        let wb = transport_wrench(&m.t_base_mount(i), w);
+        for k in 0..6 {
+            sum[k] += wb[k];
+        }
+    }
+    assert!(close(&sum, &g, 2e-5, 1e-6), "{sum:?} vs the weight {g:?}");
+    // the platform hangs on them: the weight pulls down by about 0.75 N
+    assert!(g[2] < -0.5, "{g:?}");
+}

@@ -79,10 +79,22 @@ pub struct WristRomArgs {
     /// single-HSA campaign's poses (0: skip).
     #[arg(long, default_value_t = 60.0)]
     pub coverage_seconds: f64,
-    /// Seed of the coverage recordings.
+    /// Seed of the coverage recordings (and of the reference check's).
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
-    /// Write the range of motion (and coverage) as JSON here.
+    /// Seconds of a wrist recording over which each HSA's production model is
+    /// checked against the nonlinear reference at the poses the wrist puts it
+    /// through (0: skip).
+    #[arg(long, default_value_t = 20.0)]
+    pub reference_seconds: f64,
+    /// Poses per second taken along that recording (at most its 100 Hz).
+    #[arg(long, default_value_t = 5.0)]
+    pub reference_pose_hz: f64,
+    /// Write every checked pose's reference and production wrench into the
+    /// JSON (`reference_check.per_hsa[].per_pose`).
+    #[arg(long)]
+    pub reference_per_pose: bool,
+    /// Write the range of motion (and coverage, reference check) as JSON here.
     #[arg(long)]
     pub json: Option<PathBuf>,
 }
@@ -259,6 +271,7 @@ pub fn record(args: WristRecordArgs) -> Result<()> {
 }
 
 pub fn rom(args: WristRomArgs) -> Result<()> {
+    check_reference_flags(&args)?;
     let wrist = wrist_spec(&args.wrist)?;
     let report = range_of_motion(&wrist).context("simulating the range of motion")?;
     let names = ["X", "Y", "Z", "roll", "pitch", "yaw"];
@@ -331,15 +344,126 @@ pub fn rom(args: WristRomArgs) -> Result<()> {
     } else {
         None
     };
+    let reference_check = wrist_reference_check(&wrist, &args)?;
     if let Some(path) = &args.json {
         let value = serde_json::json!({
             "mechanism": wrist.mechanism.name(),
             "range_of_motion": report,
             "coverage": coverage,
+            "reference_check": reference_check,
         });
         crate::io::write_json(path, &value)
             .with_context(|| format!("writing {}", path.display()))?;
         println!("wrote {}", path.display());
     }
     Ok(())
+}
+
+/// The reference check's flags, before any work is done.
+fn check_reference_flags(args: &WristRomArgs) -> Result<()> {
+    if !(args.reference_seconds.is_finite() && args.reference_seconds >= 0.0) {
+        bail!(
+            "--reference-seconds must be a finite number >= 0, got {}",
+            args.reference_seconds
+        );
+    }
+    if !(args.reference_pose_hz.is_finite()
+        && args.reference_pose_hz > 0.0
+        && args.reference_pose_hz <= 100.0)
+    {
+        bail!(
+            "--reference-pose-hz must lie in (0, 100] (the recording's rate), got {}",
+            args.reference_pose_hz
+        );
+    }
+    Ok(())
+}
+
+/// `--reference-seconds`: each HSA of the wrist against its nonlinear
+/// reference at the poses a recording puts it through; printed as a table.
+fn wrist_reference_check(
+    wrist: &WristSpec,
+    args: &WristRomArgs,
+) -> Result<Option<leap_sim::wrist::WristReferenceCheck>> {
+    check_reference_flags(args)?;
+    if args.reference_seconds == 0.0 {
+        return Ok(None);
+    }
+    let cfg = leap_sim::wrist::WristCheckConfig {
+        seconds: args.reference_seconds,
+        pose_hz: args.reference_pose_hz,
+        seed: args.seed,
+        per_pose: args.reference_per_pose,
+    };
+    let progress = CliProgress::new();
+    let c = leap_sim::wrist::check_wrist(wrist, &cfg, &progress)
+        .context("checking the wrist's HSAs against the nonlinear reference")?;
+    let pct = |v: &[f64; 6]| {
+        v.iter()
+            .map(|e| format!("{:>7.1}%", e * 100.0))
+            .collect::<Vec<_>>()
+            .join(" ")
+    };
+    println!(
+        "production vs nonlinear reference at the wrist's poses, relative RMS error \
+         [fx fy fz tx ty tz] ({:.0} s of recording at {} poses/s, seed {}):",
+        c.seconds, c.pose_hz, c.seed
+    );
+    for r in &c.per_hsa {
+        let damage = if r.damage.is_empty() {
+            "intact".to_string()
+        } else {
+            r.damage.clone()
+        };
+        println!(
+            "  {:<7} {:<14} {}  ({} poses, {} past buckling, {} without a reference)",
+            r.case,
+            damage,
+            pct(&r.relative_rms_error),
+            r.poses,
+            r.poses_past_buckling,
+            r.failed_poses.len()
+        );
+    }
+    println!(
+        "  pooled                 {}",
+        pct(&c.pooled_relative_rms_error)
+    );
+    let f = |v: &[f64; 6]| {
+        format!(
+            "{:.3} {:.3} {:.3} N, {:.4} {:.4} {:.4} N m",
+            v[0], v[1], v[2], v[3], v[4], v[5]
+        )
+    };
+    println!(
+        "  net wrench the reference HSAs leave on the platform at its recorded equilibrium, rms over {} poses: {} (the platform's load: {})",
+        c.platform_poses,
+        f(&c.platform_imbalance_rms),
+        f(&c.platform_load_rms)
+    );
+    let pose = |t: &nalgebra::Isometry3<f64>| {
+        let p = t.translation.vector * 1e3;
+        let r = t.rotation.scaled_axis() * 1e3;
+        format!(
+            "x {:.3} y {:.3} z {:.3} mm, rotation [{:.2} {:.2} {:.2}] mrad",
+            p.x, p.y, p.z, r.x, r.y, r.z
+        )
+    };
+    println!("  the unloaded wrist at rest (servos at 0):");
+    match &c.rest.production {
+        Ok(t) => println!("    on the production twins:   {}", pose(t)),
+        Err(e) => println!("    on the production twins:   no equilibrium ({e})"),
+    }
+    match &c.rest.reference {
+        Ok(r) => println!(
+            "    on the nonlinear references: {} ({} Newton iterations)",
+            pose(&r.t_base_platform),
+            r.iterations
+        ),
+        Err(e) => println!("    on the nonlinear references: no equilibrium ({e})"),
+    }
+    if let (Some(dp), Some(dr)) = (c.rest.position_difference_m, c.rest.rotation_difference_rad) {
+        println!("    apart by {:.3} mm and {:.2} mrad", dp * 1e3, dr * 1e3);
+    }
+    Ok(Some(c))
 }

@@ -11,10 +11,15 @@
 //! * [`record`]: recordings at 100 Hz with sensors on, deterministic per seed.
 //! * [`rom`]: the simulated range of motion beside the paper's table.
 //! * [`coverage`]: do the per-HSA inputs lie inside a single-HSA campaign?
+//! * [`reference_check`]: the HSAs' production model against the nonlinear
+//!   reference over the poses the wrist puts them through.
+//! * [`reference_statics`]: the platform balanced on six reference HSAs.
 
 pub mod coverage;
 pub mod motion;
 pub mod record;
+pub mod reference_check;
+pub mod reference_statics;
 pub mod rom;
 pub mod sensors;
 pub mod statics;
@@ -22,6 +27,10 @@ pub mod statics;
 pub use coverage::{input_coverage, CoverageReport};
 pub use motion::{HandLoadConfig, TeleopConfig};
 pub use record::{record_wrist, record_wrist_with_progress, WristRecordSpec, WristRecording};
+pub use reference_check::{check_wrist, WristCheckConfig, WristReferenceCheck};
+pub use reference_statics::{
+    rest_equilibria, ReferenceEquilibrium, ReferenceWrist, RestEquilibria,
+};
 pub use rom::{range_of_motion, RangeOfMotionReport};
 pub use sensors::{CameraRigConfig, WristSensorConfig};
 pub use statics::{

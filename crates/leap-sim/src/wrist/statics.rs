@@ -249,12 +249,19 @@ impl WristModel {
         wrench_of(&self.hsa_sum(t, servo_rad))
     }
 
+    /// HSA `i`'s top in its (unturned) base mount frame at platform pose
+    /// `t`: the pose its twin is evaluated at, with the slot's servo angle.
+    pub fn hsa_top_in_mount(&self, i: usize, t: &Isometry3<f64>) -> Isometry3<f64> {
+        let m = &self.spec.mechanism;
+        m.t_base_mount(i).inverse() * m.t_base_top_mount(i, t)
+    }
+
     fn hsa_sum(&self, t: &Isometry3<f64>, servo_rad: &[f64]) -> Vector6<f64> {
         let m = &self.spec.mechanism;
         let mut sum = Vector6::zeros();
         for (i, hsa) in self.hsas.iter().enumerate() {
             let mount = m.t_base_mount(i);
-            let top = mount.inverse() * m.t_base_top_mount(i, t);
+            let top = self.hsa_top_in_mount(i, t);
             let w = hsa.wrench_quasi_static(&top, servo_rad[i]);
             sum += vec_of(&transport_wrench(&mount, &wrench_of(&w)));
         }
