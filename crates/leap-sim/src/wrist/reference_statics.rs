@@ -12,10 +12,10 @@
 
 use leap_hsa::reference::ReferenceSolver;
 use leap_mechanism::{apply_increment, transport_wrench};
-use nalgebra::{Isometry3, Matrix6, Vector3, Vector6};
+use nalgebra::{Isometry3, Matrix6, Vector6};
 
 use crate::error::SimError;
-use crate::wrist::statics::{WristModel, WristSpec};
+use crate::wrist::statics::{merit, WristModel, WristSpec};
 
 /// Newton stops when the net force is below this [N] ...
 pub const REFERENCE_FORCE_TOLERANCE_N: f64 = 1e-5;
@@ -95,10 +95,7 @@ impl<'a> ReferenceWrist<'a> {
     ) -> Result<(Vector6<f64>, Vec<[f64; 6]>), SimError> {
         let g = self.model.spec().gravity_in_base_mps2;
         let gw = self.model.gravity_wrench(t, &g);
-        let f = Vector3::new(external[0], external[1], external[2]);
-        let tau =
-            Vector3::new(external[3], external[4], external[5]) + t.translation.vector.cross(&f);
-        let ext = Vector6::new(f.x, f.y, f.z, tau.x, tau.y, tau.z);
+        let ext = WristModel::external_about_base(t, external);
         let (hsa, each) = self.move_to(t, servo_rad)?;
         Ok((Vector6::from_column_slice(&gw) + ext - hsa, each))
     }
@@ -112,10 +109,6 @@ impl<'a> ReferenceWrist<'a> {
         external: &[f64; 6],
         start: &Isometry3<f64>,
     ) -> Result<ReferenceEquilibrium, SimError> {
-        let merit = |r: &Vector6<f64>| {
-            r.fixed_rows::<3>(0).norm_squared()
-                + r.fixed_rows::<3>(3).norm_squared() / (0.03f64 * 0.03)
-        };
         let done = |r: &Vector6<f64>| {
             r.fixed_rows::<3>(0).amax() < REFERENCE_FORCE_TOLERANCE_N
                 && r.fixed_rows::<3>(3).amax() < REFERENCE_TORQUE_TOLERANCE_NM

@@ -137,7 +137,8 @@ fn vec_of(w: &[f64; 6]) -> Vector6<f64> {
     Vector6::from_column_slice(w)
 }
 
-fn merit(r: &Vector6<f64>) -> f64 {
+/// The line search's squared residual norm (torques scaled to forces).
+pub(crate) fn merit(r: &Vector6<f64>) -> f64 {
     let f = r.fixed_rows::<3>(0).norm_squared();
     let t = r.fixed_rows::<3>(3).norm_squared() / (TORQUE_SCALE_M * TORQUE_SCALE_M);
     f + t
@@ -268,7 +269,9 @@ impl WristModel {
         sum
     }
 
-    fn external_about_base(t: &Isometry3<f64>, w: &[f64; 6]) -> Vector6<f64> {
+    /// An external wrench on the platform (torque about its origin) with its
+    /// torque taken about the base origin.
+    pub(crate) fn external_about_base(t: &Isometry3<f64>, w: &[f64; 6]) -> Vector6<f64> {
         let f = Vector3::new(w[0], w[1], w[2]);
         let tau = Vector3::new(w[3], w[4], w[5]) + t.translation.vector.cross(&f);
         Vector6::new(f.x, f.y, f.z, tau.x, tau.y, tau.z)
