@@ -1156,6 +1156,22 @@ const CASES: &[Case] = &[
     ),
     case(
         ARGS,
+        "wrist-rom --reference-pose-hz 0",
+        &["sim", "wrist-rom", "--reference-pose-hz", "0"],
+        1,
+        "--reference-pose-hz",
+        "(0, 100]",
+    ),
+    case(
+        ARGS,
+        "wrist-rom --reference-seconds NaN",
+        &["sim", "wrist-rom", "--reference-seconds", "NaN"],
+        1,
+        "--reference-seconds",
+        "finite",
+    ),
+    case(
+        ARGS,
         "--epochs 0",
         &["train", "--data", "rec.csv", "--out", "m", "--epochs", "0"],
         1,
