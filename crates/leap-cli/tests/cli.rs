@@ -1028,10 +1028,13 @@ fn wrist_rom_checks_the_wrists_hsas_against_the_reference() {
     // the unloaded wrist at rest stands on both models, close together
     let dp = r["rest"]["position_difference_m"].as_f64().unwrap();
     assert!(dp < 2e-4, "{}", r["rest"]);
+    assert!(c["load_ramp"].is_null(), "the load ramp only when asked");
     for (flag, value, says) in [
         ("--reference-pose-hz", "0", "--reference-pose-hz"),
         ("--reference-pose-hz", "400", "(0, 100]"),
         ("--reference-seconds", "nan", "--reference-seconds"),
+        ("--reference-load", "1,2,3,4,5,x", "six numbers"),
+        ("--reference-load", "0,0,inf,0,0,0", "six finite"),
     ] {
         let e = fails(
             &["sim", "wrist-rom", "--coverage-seconds", "0", flag, value],
@@ -1039,4 +1042,45 @@ fn wrist_rom_checks_the_wrists_hsas_against_the_reference() {
         );
         assert!(e.contains(says), "{flag} {value}: {e}");
     }
+}
+
+/// `--reference-load`: both wrists under the load in steps, in the JSON and
+/// printed; the rest step is the rest check's.
+#[test]
+fn wrist_rom_ramps_a_load_onto_both_wrists() {
+    let d = tempfile::tempdir().unwrap();
+    let p = d.path();
+    let s = ok(
+        &[
+            "sim",
+            "wrist-rom",
+            "--coverage-seconds",
+            "0",
+            "--reference-seconds",
+            "0",
+            "--reference-load",
+            "0,0,-0.5,0,0,0",
+            "--reference-load-steps",
+            "2",
+            "--json",
+            "rom.json",
+        ],
+        p,
+    );
+    assert!(
+        s.contains("the production wrist stands to 100.0% of the load"),
+        "{s}"
+    );
+    let c = json(&p.join("rom.json"));
+    let r = &c["load_ramp"];
+    let steps = r["steps"].as_array().unwrap();
+    assert_eq!(steps.len(), 3, "{r}");
+    assert_eq!(r["reference_stands_to"].as_f64(), Some(1.0), "{r}");
+    // half a newton more on a platform of about 0.75 N sinks it, on both
+    let z = |k: usize, who: &str| steps[k][who]["translation"][2].as_f64().unwrap();
+    for who in ["production", "reference"] {
+        assert!(z(2, who) < z(1, who) && z(1, who) < z(0, who), "{who}: {r}");
+    }
+    let dp0 = steps[0]["position_difference_m"].as_f64().unwrap();
+    assert!(dp0 < 2e-4, "{r}");
 }

@@ -395,3 +395,69 @@ fn the_reference_wrist_stands_where_the_production_wrist_does_at_rest() {
     // the platform hangs on them: the weight pulls down by about 0.75 N
     assert!(g[2] < -0.5, "{g:?}");
 }
+
+/// The wrist under a growing load on both models: the rest step is the rest
+/// check's, both platforms sink as the load grows, and each stops where its
+/// statics no longer stand. A 0.3 kg payload on the intact wrist folds the
+/// reference wrist (measured 2026-12-25: it stands to 80% in 20 steps, the
+/// production wrist to all of it; docs/twin.md section 23).
+#[test]
+fn the_load_ramp_starts_at_rest_and_stops_each_wrist_where_it_folds() {
+    let spec = WristSpec::intact(Mechanism::paper_wrist(), &[1, 2, 3, 4, 5, 6]).unwrap();
+    let model = WristModel::build(&spec).unwrap();
+    let cfg = leap_sim::wrist::LoadRampConfig {
+        external: [0.0, 0.0, -9.80665 * 0.3, 0.0, 0.0, 0.0],
+        steps: 4,
+    };
+    let r = leap_sim::wrist::load_ramp(&model, &cfg, &leap_sim::NoProgress).unwrap();
+    let rest = leap_sim::wrist::rest_equilibria(&model).unwrap();
+    let p0 = r.steps[0].production.unwrap();
+    assert_eq!(p0, rest.production.unwrap());
+    let r0 = r.steps[0].reference.unwrap();
+    let rr = rest.reference.unwrap().t_base_platform;
+    assert!((r0.translation.vector - rr.translation.vector).norm() < 1e-9);
+    // while each stands, its platform sinks under the growing load
+    for who in [0, 1] {
+        let z: Vec<f64> = r
+            .steps
+            .iter()
+            .filter_map(|s| if who == 0 { s.production } else { s.reference })
+            .map(|t| t.translation.vector.z)
+            .collect();
+        assert!(z.len() >= 2, "{who}: {r:?}");
+        assert!(z.windows(2).all(|w| w[1] < w[0]), "{who}: {z:?}");
+    }
+    // a quarter of the load keeps both within a few hundredths of a mm
+    let dp = r.steps[1].position_difference_m.unwrap();
+    assert!(dp < 5e-5, "{dp} m apart at 25%");
+    // where each stands to is its last standing step; a failure says why
+    for (stands_to, failure, pose) in [
+        (r.production_stands_to, &r.production_failure, 0),
+        (r.reference_stands_to, &r.reference_failure, 1),
+    ] {
+        let last = r
+            .steps
+            .iter()
+            .filter(|s| {
+                if pose == 0 {
+                    s.production.is_some()
+                } else {
+                    s.reference.is_some()
+                }
+            })
+            .map(|s| s.fraction)
+            .fold(0.0, f64::max);
+        assert_eq!(stands_to, last);
+        assert_eq!(failure.is_some(), stands_to < 1.0, "{failure:?}");
+    }
+    // the reference wrist does not carry 0.3 kg
+    assert!(r.reference_stands_to < 1.0, "{r:?}");
+    let bad = leap_sim::wrist::LoadRampConfig {
+        external: [0.0, 0.0, f64::NAN, 0.0, 0.0, 0.0],
+        steps: 4,
+    };
+    assert!(matches!(
+        leap_sim::wrist::load_ramp(&model, &bad, &leap_sim::NoProgress),
+        Err(SimError::InvalidSpec { .. })
+    ));
+}

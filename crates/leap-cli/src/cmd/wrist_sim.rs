@@ -94,7 +94,17 @@ pub struct WristRomArgs {
     /// JSON (`reference_check.per_hsa[].per_pose`).
     #[arg(long)]
     pub reference_per_pose: bool,
-    /// Write the range of motion (and coverage, reference check) as JSON here.
+    /// Also bring this external wrench onto the unloaded wrist (servos at 0)
+    /// in equal steps, on the production twins and on the nonlinear
+    /// references, until each folds: "FX,FY,FZ,TX,TY,TZ" [N, N m], on the
+    /// platform, base frame, torque about the platform origin ("0,0,-2.94,0,0,0"
+    /// is a 0.3 kg payload at the platform origin).
+    #[arg(long)]
+    pub reference_load: Option<String>,
+    /// Equal steps of that ramp (each costs the reference wrist about a second).
+    #[arg(long, default_value_t = 20)]
+    pub reference_load_steps: usize,
+    /// Write the range of motion (and coverage, reference check, load ramp) as JSON here.
     #[arg(long)]
     pub json: Option<PathBuf>,
 }
@@ -125,6 +135,18 @@ fn per_slot(text: &str, flag: &str, slots: usize) -> Result<Vec<Option<DamageSta
 }
 
 /// Parse "x,y,z".
+fn wrench6(text: &str, flag: &str) -> Result<[f64; 6]> {
+    let v: Vec<f64> = text
+        .split(',')
+        .map(|s| s.trim().parse::<f64>())
+        .collect::<std::result::Result<_, _>>()
+        .with_context(|| format!("{flag} {text:?}: expected six numbers \"fx,fy,fz,tx,ty,tz\""))?;
+    if v.len() != 6 || v.iter().any(|x| !x.is_finite()) {
+        bail!("{flag} {text:?}: expected six finite numbers \"fx,fy,fz,tx,ty,tz\"");
+    }
+    Ok([v[0], v[1], v[2], v[3], v[4], v[5]])
+}
+
 fn vector3(text: &str, flag: &str) -> Result<Vector3<f64>> {
     let v: Vec<f64> = text
         .split(',')
@@ -345,12 +367,14 @@ pub fn rom(args: WristRomArgs) -> Result<()> {
         None
     };
     let reference_check = wrist_reference_check(&wrist, &args)?;
+    let load_ramp = wrist_load_ramp(&wrist, &args)?;
     if let Some(path) = &args.json {
         let value = serde_json::json!({
             "mechanism": wrist.mechanism.name(),
             "range_of_motion": report,
             "coverage": coverage,
             "reference_check": reference_check,
+            "load_ramp": load_ramp,
         });
         crate::io::write_json(path, &value)
             .with_context(|| format!("writing {}", path.display()))?;
@@ -376,7 +400,81 @@ fn check_reference_flags(args: &WristRomArgs) -> Result<()> {
             args.reference_pose_hz
         );
     }
+    if let Some(text) = &args.reference_load {
+        wrench6(text, "--reference-load")?;
+    }
+    if args.reference_load_steps == 0 || args.reference_load_steps > leap_sim::wrist::MAX_RAMP_STEPS
+    {
+        bail!(
+            "--reference-load-steps must be 1 to {}, got {}",
+            leap_sim::wrist::MAX_RAMP_STEPS,
+            args.reference_load_steps
+        );
+    }
     Ok(())
+}
+
+/// `--reference-load`: the load brought onto both wrists in steps; printed
+/// as a table.
+fn wrist_load_ramp(
+    wrist: &WristSpec,
+    args: &WristRomArgs,
+) -> Result<Option<leap_sim::wrist::LoadRamp>> {
+    let Some(text) = &args.reference_load else {
+        return Ok(None);
+    };
+    let cfg = leap_sim::wrist::LoadRampConfig {
+        external: wrench6(text, "--reference-load")?,
+        steps: args.reference_load_steps,
+    };
+    let model = leap_sim::wrist::WristModel::build(wrist).context("building the wrist")?;
+    let progress = CliProgress::new();
+    let r = leap_sim::wrist::load_ramp(&model, &cfg, &progress)
+        .context("bringing the load onto both wrists")?;
+    let e = &cfg.external;
+    println!(
+        "the load [{:.3} {:.3} {:.3} N, {:.4} {:.4} {:.4} N m] brought onto the unloaded wrist \
+         (servos at 0) in {} steps, platform position [mm]:",
+        e[0], e[1], e[2], e[3], e[4], e[5], cfg.steps
+    );
+    println!(
+        "  {:>6}  {:>27}  {:>27}  {:>9}",
+        "load", "production x y z", "reference x y z", "apart"
+    );
+    let xyz = |t: &Option<nalgebra::Isometry3<f64>>| match t {
+        Some(t) => {
+            let p = t.translation.vector * 1e3;
+            format!("{:>8.3} {:>8.3} {:>9.3}", p.x, p.y, p.z)
+        }
+        None => format!("{:>27}", "folded"),
+    };
+    for s in &r.steps {
+        let apart = match (s.position_difference_m, s.rotation_difference_rad) {
+            (Some(dp), Some(dr)) => format!("{:.3} mm, {:.2} mrad", dp * 1e3, dr * 1e3),
+            _ => "-".into(),
+        };
+        println!(
+            "  {:>5.1}%  {}  {}  {}",
+            s.fraction * 100.0,
+            xyz(&s.production),
+            xyz(&s.reference),
+            apart
+        );
+    }
+    println!(
+        "  the production wrist stands to {:.1}% of the load, the reference wrist to {:.1}%",
+        r.production_stands_to * 100.0,
+        r.reference_stands_to * 100.0
+    );
+    for (who, f) in [
+        ("production", &r.production_failure),
+        ("reference", &r.reference_failure),
+    ] {
+        if let Some(f) = f {
+            println!("  {who}: {f}");
+        }
+    }
+    Ok(Some(r))
 }
 
 /// `--reference-seconds`: each HSA of the wrist against its nonlinear

@@ -14,8 +14,10 @@
 //! * [`reference_check`]: the HSAs' production model against the nonlinear
 //!   reference over the poses the wrist puts them through.
 //! * [`reference_statics`]: the platform balanced on six reference HSAs.
+//! * [`load_ramp`]: both wrists under a growing load, until each folds.
 
 pub mod coverage;
+pub mod load_ramp;
 pub mod motion;
 pub mod record;
 pub mod reference_check;
@@ -25,6 +27,7 @@ pub mod sensors;
 pub mod statics;
 
 pub use coverage::{input_coverage, CoverageReport};
+pub use load_ramp::{load_ramp, LoadRamp, LoadRampConfig, LoadRampStep, MAX_RAMP_STEPS};
 pub use motion::{HandLoadConfig, TeleopConfig};
 pub use record::{record_wrist, record_wrist_with_progress, WristRecordSpec, WristRecording};
 pub use reference_check::{check_wrist, WristCheckConfig, WristReferenceCheck};
