@@ -134,29 +134,26 @@ fn per_slot(text: &str, flag: &str, slots: usize) -> Result<Vec<Option<DamageSta
     Ok(out)
 }
 
-/// Parse "x,y,z".
-fn wrench6(text: &str, flag: &str) -> Result<[f64; 6]> {
+/// Parse `N` comma-separated finite numbers written as `form` ("x,y,z").
+fn numbers<const N: usize>(text: &str, flag: &str, count: &str, form: &str) -> Result<[f64; N]> {
     let v: Vec<f64> = text
         .split(',')
         .map(|s| s.trim().parse::<f64>())
         .collect::<std::result::Result<_, _>>()
-        .with_context(|| format!("{flag} {text:?}: expected six numbers \"fx,fy,fz,tx,ty,tz\""))?;
-    if v.len() != 6 || v.iter().any(|x| !x.is_finite()) {
-        bail!("{flag} {text:?}: expected six finite numbers \"fx,fy,fz,tx,ty,tz\"");
+        .with_context(|| format!("{flag} {text:?}: expected {count} numbers \"{form}\""))?;
+    match <[f64; N]>::try_from(v) {
+        Ok(a) if a.iter().all(|x| x.is_finite()) => Ok(a),
+        _ => bail!("{flag} {text:?}: expected {count} finite numbers \"{form}\""),
     }
-    Ok([v[0], v[1], v[2], v[3], v[4], v[5]])
+}
+
+fn wrench6(text: &str, flag: &str) -> Result<[f64; 6]> {
+    numbers(text, flag, "six", "fx,fy,fz,tx,ty,tz")
 }
 
 fn vector3(text: &str, flag: &str) -> Result<Vector3<f64>> {
-    let v: Vec<f64> = text
-        .split(',')
-        .map(|s| s.trim().parse::<f64>())
-        .collect::<std::result::Result<_, _>>()
-        .with_context(|| format!("{flag} {text:?}: expected three numbers \"x,y,z\""))?;
-    if v.len() != 3 || v.iter().any(|x| !x.is_finite()) {
-        bail!("{flag} {text:?}: expected three finite numbers \"x,y,z\"");
-    }
-    Ok(Vector3::new(v[0], v[1], v[2]))
+    let [x, y, z] = numbers(text, flag, "three", "x,y,z")?;
+    Ok(Vector3::new(x, y, z))
 }
 
 /// The mechanism named by `--mechanism`, or the paper's wrist.
