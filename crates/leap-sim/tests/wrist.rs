@@ -399,7 +399,7 @@ fn the_reference_wrist_stands_where_the_production_wrist_does_at_rest() {
 /// The wrist under a growing load on both models: the rest step is the rest
 /// check's, both platforms sink as the load grows, and each stops where its
 /// statics no longer stand. A 0.3 kg payload on the intact wrist folds the
-/// reference wrist (measured 2026-12-25: it stands to 80% in 20 steps, the
+/// reference wrist (measured 2026-12-25: it stands to 82-85% of it in 40 steps, the
 /// production wrist to all of it; docs/twin.md section 23).
 #[test]
 fn the_load_ramp_starts_at_rest_and_stops_each_wrist_where_it_folds() {
@@ -430,7 +430,8 @@ fn the_load_ramp_starts_at_rest_and_stops_each_wrist_where_it_folds() {
     // a quarter of the load keeps both within a few hundredths of a mm
     let dp = r.steps[1].position_difference_m.unwrap();
     assert!(dp < 5e-5, "{dp} m apart at 25%");
-    // where each stands to is its last standing step; a failure says why
+    // where each stands to lies past its last standing step and short of
+    // the next; a failure says why
     for (stands_to, failure, pose) in [
         (r.production_stands_to, &r.production_failure, 0),
         (r.reference_stands_to, &r.reference_failure, 1),
@@ -447,7 +448,11 @@ fn the_load_ramp_starts_at_rest_and_stops_each_wrist_where_it_folds() {
             })
             .map(|s| s.fraction)
             .fold(0.0, f64::max);
-        assert_eq!(stands_to, last);
+        // (refined by bisection towards the first failing step)
+        assert!(
+            stands_to >= last && stands_to < last + 1.0 / cfg.steps as f64,
+            "{stands_to} after {last}"
+        );
         assert_eq!(failure.is_some(), stands_to < 1.0, "{failure:?}");
     }
     // the reference wrist does not carry 0.3 kg

@@ -15,7 +15,9 @@
 //! brought on in equal steps; each model continues from its own last
 //! equilibrium (the reference HSAs keep their branches), and stops at the
 //! first step its Newton finds no equilibrium: it "stands to" the last share
-//! of the load it carried. Newton failing is not proof that no equilibrium
+//! of the load it carried, refined by bisection between that step and the
+//! one before (each try from the last standing state, so a step that was
+//! merely too large for Newton does not count as a fold). Newton failing is not proof that no equilibrium
 //! exists; near a fold both solvers fail first, so each failure's message is
 //! kept.
 
@@ -29,6 +31,9 @@ use crate::Progress;
 
 /// Most steps a ramp may take (each costs the reference wrist a few seconds).
 pub const MAX_RAMP_STEPS: usize = 1000;
+/// Bisections between a wrist's last standing step and its first failing
+/// one: the share of the load it stands to, to a sixteenth of a step.
+pub const FOLD_BISECTIONS: usize = 4;
 
 /// What to ramp.
 #[derive(Clone, Debug, PartialEq, Serialize)]
@@ -64,7 +69,8 @@ pub struct LoadRamp {
     /// Step 0 (rest) first.
     pub steps: Vec<LoadRampStep>,
     /// The largest share of the load each carried (0: not even the rest;
-    /// 1: all of it).
+    /// 1: all of it), between the steps where it folded located by
+    /// [`FOLD_BISECTIONS`] bisections, each from the last standing state.
     pub production_stands_to: f64,
     pub reference_stands_to: f64,
     /// Why each stopped, where it did.
@@ -101,11 +107,14 @@ pub fn load_ramp(
     let mut reference: Option<Isometry3<f64>> = None;
     let (mut production_failure, mut reference_failure) = (None, None);
     let (mut production_stands_to, mut reference_stands_to) = (0.0, 0.0);
+    let at = |fraction: f64| cfg.external.map(|v| v * fraction);
+    let failed =
+        |fraction: f64, e: SimError| format!("at {:.2}% of the load: {e}", fraction * 100.0);
     let mut steps = Vec::with_capacity(cfg.steps + 1);
     progress.start("wrist load ramp", cfg.steps as u64 + 1);
     for k in 0..=cfg.steps {
         let fraction = k as f64 / cfg.steps as f64;
-        let load = cfg.external.map(|v| v * fraction);
+        let load = at(fraction);
         if k == 0 || production.is_some() {
             match model.equilibrium(&servo, &|_| load, production.as_ref()) {
                 Ok(e) => {
@@ -113,9 +122,20 @@ pub fn load_ramp(
                     production_stands_to = fraction;
                 }
                 Err(e) => {
+                    // between the last standing step and this one
+                    let (mut lo, mut hi, mut last) = (production_stands_to, fraction, production);
+                    let mut why = failed(fraction, e);
+                    for _ in 0..FOLD_BISECTIONS {
+                        let mid = 0.5 * (lo + hi);
+                        let load = at(mid);
+                        match model.equilibrium(&servo, &|_| load, last.as_ref()) {
+                            Ok(e) => (lo, last) = (mid, Some(e.t_base_platform)),
+                            Err(e) => (hi, why) = (mid, failed(mid, e)),
+                        }
+                    }
                     production = None;
-                    production_failure =
-                        Some(format!("at {:.1}% of the load: {e}", fraction * 100.0));
+                    production_stands_to = lo;
+                    production_failure = Some(why);
                 }
             }
         }
@@ -125,15 +145,29 @@ pub fn load_ramp(
                 (None, Some(p)) => *p,
                 (None, None) => m.rest_platform_pose(),
             };
+            // the references move as they search: a failed step starts over
+            // from a copy of the last standing ones
+            let standing = reference_wrist.clone();
             match reference_wrist.equilibrium(&servo, &load, &start) {
                 Ok(e) => {
                     reference = Some(e.t_base_platform);
                     reference_stands_to = fraction;
                 }
                 Err(e) => {
+                    let (mut lo, mut hi) = (reference_stands_to, fraction);
+                    let (mut good, mut from) = (standing, start);
+                    let mut why = failed(fraction, e);
+                    for _ in 0..FOLD_BISECTIONS {
+                        let mid = 0.5 * (lo + hi);
+                        let mut trial = good.clone();
+                        match trial.equilibrium(&servo, &at(mid), &from) {
+                            Ok(e) => (lo, good, from) = (mid, trial, e.t_base_platform),
+                            Err(e) => (hi, why) = (mid, failed(mid, e)),
+                        }
+                    }
                     reference = None;
-                    reference_failure =
-                        Some(format!("at {:.1}% of the load: {e}", fraction * 100.0));
+                    reference_stands_to = lo;
+                    reference_failure = Some(why);
                 }
             }
         }
